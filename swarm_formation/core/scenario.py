@@ -1,0 +1,766 @@
+"""Scenario files: the one YAML format that describes a run, and its validation.
+
+A scenario is loaded and fully validated before anything runs. Every problem
+raises :class:`ScenarioError` with one line ``FILE: key.path: what is wrong``.
+The format is documented in ``docs/SCENARIO_FORMAT.md``; the shipped examples are
+in ``config/``.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from swarm_formation.core.errors import ScenarioError
+
+KINEMATICS = ("single_integrator", "unicycle")
+SENSING_MODES = ("camera", "ideal")
+PAN_MODES = ("fixed", "stabilized")
+ROLES = ("leader", "first_follower", "ordinary_follower")
+
+# Colour identities must stay apart in hue for the estimator to tell them apart.
+MIN_HUE_SEPARATION_DEG = 12.0
+MIN_ROBOT_SATURATION = 0.5
+MIN_ROBOT_VALUE = 0.5
+MAX_OBSTACLE_SATURATION = 0.25
+MAX_OBSTACLE_VALUE = 0.35
+GOAL_DISTANCE_TOLERANCE_M = 1e-3
+
+
+# --------------------------------------------------------------------------- model
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """A pinhole camera with plumb_bob distortion, mounted level on every robot."""
+
+    width_px: int
+    height_px: int
+    fx_px: float
+    fy_px: float
+    cx_px: float
+    cy_px: float
+    distortion: tuple[float, float, float, float, float]  # k1, k2, p1, p2, k3
+    mount_height_m: float
+    pan: str  # 'fixed': yaw fixed on the body; 'stabilized': yaw fixed in the odom frame
+    noise_std: float  # additive Gaussian pixel noise, intensity levels (0..255)
+    range_tolerance: float  # sigma_Delta of eq. (11)-(12): tolerated one-pixel error / distance
+
+    @property
+    def hfov_rad(self) -> float:
+        """Horizontal field of view of the undistorted image (rad)."""
+        return 2.0 * math.atan2(self.width_px / 2.0, self.fx_px)
+
+    @property
+    def vfov_rad(self) -> float:
+        """Vertical field of view of the undistorted image (rad)."""
+        return 2.0 * math.atan2(self.height_px / 2.0, self.fy_px)
+
+    @property
+    def K(self) -> np.ndarray:  # noqa: N802 (the usual name of the intrinsic matrix)
+        """The 3x3 intrinsic matrix."""
+        return np.array([[self.fx_px, 0.0, self.cx_px], [0.0, self.fy_px, self.cy_px], [0.0, 0.0, 1.0]])
+
+    @property
+    def D(self) -> np.ndarray:  # noqa: N802
+        """The plumb_bob distortion vector (5,)."""
+        return np.array(self.distortion, dtype=float)
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """One robot: identity, size, marker and start pose (world frame)."""
+
+    id: int
+    start: np.ndarray  # (3,) [x m, y m, theta rad], world frame
+    radius_m: float
+    marker_height_m: float  # the known real height H of the robot's marker (its whole body)
+    color_bgr: tuple[int, int, int]  # identity colour of the marker, 0..255, OpenCV order
+    camera_yaw_rad: float  # camera mounting yaw relative to the body x axis
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    """A static cylindrical obstacle (world frame)."""
+
+    center: np.ndarray  # (2,) m
+    radius_m: float
+    height_m: float
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """Follower ``follower`` keeps distance ``distance_m`` to ``target``."""
+
+    follower: int
+    target: int
+    distance_m: float
+
+
+@dataclass(frozen=True)
+class Formation:
+    """A minimally persistent leader-follower formation."""
+
+    leader: int
+    first_follower: int
+    constraints: tuple[Constraint, ...]
+    order: tuple[int, ...]  # robot ids, each after the robots it follows
+
+    def role(self, robot_id: int) -> str:
+        """'leader', 'first_follower' or 'ordinary_follower'."""
+        if robot_id == self.leader:
+            return "leader"
+        if robot_id == self.first_follower:
+            return "first_follower"
+        return "ordinary_follower"
+
+    def neighbours(self, robot_id: int) -> list[tuple[int, float]]:
+        """The robots ``robot_id`` follows, with the distances, in file order."""
+        return [(c.target, c.distance_m) for c in self.constraints if c.follower == robot_id]
+
+
+@dataclass(frozen=True)
+class ControlParams:
+    """Parameters of the control laws (2)-(7) and of the practical layers around them."""
+
+    vbar_mps: float
+    sigma_l: float
+    sigma_f: float
+    eps_k: float
+    eps_f: float
+    fov_rad: float
+    alpha: float  # unicycle heading gain (1/s), eq. (7) tracking
+    max_angular_speed_rps: float
+    obstacle_margin_m: float  # obstacles are inflated by this for line-of-sight avoidance
+    safety_distance_m: float  # low-level collision avoidance acts inside this gap (m)
+    derivative_filter: float  # weight of a new finite difference in the low-pass (0, 1]
+    neighbour_timeout_s: float  # a neighbour unseen for longer is treated as lost
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Time model: physics step, camera rate, command delay, run length."""
+
+    physics_dt_s: float
+    frame_rate_hz: float
+    delay_s: float
+    duration_s: float
+    settle_time_s: float  # the goal must hold this long for a run to end early
+    goal_tolerance_m: float
+
+    @property
+    def frame_period_s(self) -> float:
+        """Time between two frames (s)."""
+        return 1.0 / self.frame_rate_hz
+
+
+@dataclass(frozen=True)
+class Sensing:
+    """Where detections come from: the camera pipeline, or ideal geometry."""
+
+    mode: str  # 'camera' | 'ideal'
+    quantize: bool  # ideal mode: round the image height to whole pixels, as a camera would
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario."""
+
+    name: str
+    description: str
+    path: str
+    seed: int
+    kinematics: str
+    sensing: Sensing
+    timing: Timing
+    camera: CameraSpec
+    control: ControlParams
+    robots: tuple[RobotSpec, ...]
+    formation: Formation
+    goal_leader: np.ndarray  # (2,) world frame
+    goal_first_follower: np.ndarray  # (2,) world frame
+    obstacles: tuple[ObstacleSpec, ...]
+    obstacle_color_bgr: tuple[int, int, int]
+    source: dict = field(repr=False, default_factory=dict)  # the parsed YAML, for recording
+
+    @property
+    def robot_ids(self) -> tuple[int, ...]:
+        """Robot ids in file order."""
+        return tuple(r.id for r in self.robots)
+
+    def robot(self, robot_id: int) -> RobotSpec:
+        """The robot with this id."""
+        for r in self.robots:
+            if r.id == robot_id:
+                return r
+        raise KeyError(robot_id)
+
+    def goal_world(self, robot_id: int) -> np.ndarray | None:
+        """The world-frame goal of the leader or the first follower, else None."""
+        if robot_id == self.formation.leader:
+            return self.goal_leader
+        if robot_id == self.formation.first_follower:
+            return self.goal_first_follower
+        return None
+
+    def goal_in_start_frame(self, robot_id: int) -> np.ndarray | None:
+        """The goal as the robot is told it: in its own start (odometry) frame."""
+        goal = self.goal_world(robot_id)
+        if goal is None:
+            return None
+        start = self.robot(robot_id).start
+        c, s = math.cos(start[2]), math.sin(start[2])
+        d = goal - start[:2]
+        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+
+    def with_overrides(self, **changes: Any) -> Scenario:
+        """A copy with some top-level fields replaced (e.g. ``timing=...``)."""
+        from dataclasses import replace
+
+        return replace(self, **changes)
+
+
+# --------------------------------------------------------------------------- reading helpers
+
+
+class _Reader:
+    """Typed access to a nested YAML mapping with errors that name file and key."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+
+    def fail(self, key: str, message: str) -> ScenarioError:
+        where = f"{key}: " if key else ""
+        return ScenarioError(f"{self.path}: {where}{message}")
+
+    def mapping(self, value: Any, key: str, required: set[str], optional: set[str]) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(key, f"expected a mapping, got {type(value).__name__}")
+        for k in value:
+            if not isinstance(k, str):
+                raise self.fail(key, f"keys must be strings, got {k!r}")
+        unknown = sorted(set(value) - required - optional)
+        if unknown:
+            allowed = ", ".join(sorted(required | optional))
+            raise self.fail(_join(key, unknown[0]), f"unknown key (allowed: {allowed})")
+        missing = sorted(required - set(value))
+        if missing:
+            raise self.fail(_join(key, missing[0]), "missing required key")
+        return value
+
+    def number(self, value: Any, key: str, *, low: float | None = None, high: float | None = None,
+               low_open: bool = False, high_open: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(key, f"expected a number, got {_describe(value)}")
+        x = float(value)
+        if not math.isfinite(x):
+            raise self.fail(key, f"must be finite, got {value}")
+        if low is not None and (x < low or (low_open and x == low)):
+            raise self.fail(key, f"must be {'>' if low_open else '>='} {low:g}, got {x:g}")
+        if high is not None and (x > high or (high_open and x == high)):
+            raise self.fail(key, f"must be {'<' if high_open else '<='} {high:g}, got {x:g}")
+        return x
+
+    def integer(self, value: Any, key: str, *, low: int | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(key, f"expected an integer, got {_describe(value)}")
+        if low is not None and value < low:
+            raise self.fail(key, f"must be >= {low}, got {value}")
+        return int(value)
+
+    def boolean(self, value: Any, key: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.fail(key, f"expected true or false, got {_describe(value)}")
+        return value
+
+    def string(self, value: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
+        if not isinstance(value, str):
+            raise self.fail(key, f"expected a string, got {_describe(value)}")
+        if choices is not None and value not in choices:
+            raise self.fail(key, f"must be one of {', '.join(choices)}, got {value!r}")
+        return value
+
+    def vector(self, value: Any, key: str, length: int) -> np.ndarray:
+        if not isinstance(value, (list, tuple)) or len(value) != length:
+            raise self.fail(key, f"expected a list of {length} numbers, got {_describe(value)}")
+        return np.array([self.number(v, f"{key}[{i}]") for i, v in enumerate(value)])
+
+    def color(self, value: Any, key: str) -> tuple[int, int, int]:
+        if not isinstance(value, (list, tuple)) or len(value) != 3:
+            raise self.fail(key, f"expected [r, g, b] with 0..255 integers, got {_describe(value)}")
+        rgb = []
+        for i, v in enumerate(value):
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 255:
+                raise self.fail(f"{key}[{i}]", f"expected an integer 0..255, got {_describe(v)}")
+            rgb.append(int(v))
+        return (rgb[2], rgb[1], rgb[0])
+
+
+def _join(key: str, sub: str | int) -> str:
+    if isinstance(sub, int):
+        return f"{key}[{sub}]"
+    return f"{key}.{sub}" if key else sub
+
+
+def _describe(value: Any) -> str:
+    text = repr(value)
+    if len(text) > 40:
+        text = text[:37] + "..."
+    return f"{type(value).__name__} {text}"
+
+
+# --------------------------------------------------------------------------- defaults
+
+CAMERA_DEFAULTS: dict[str, Any] = {
+    "distortion": [0.0, 0.0, 0.0, 0.0, 0.0],
+    "mount_height_m": 0.025,
+    "pan": "fixed",
+    "noise_std": 0.0,
+    "range_tolerance": 0.02,
+}
+CONTROL_DEFAULTS: dict[str, Any] = {
+    "sigma_l": 0.5,
+    "sigma_f": 0.2,
+    "eps_k": 0.01,
+    "eps_f": 0.01,
+    "fov_deg": 70.0,
+    "alpha": 4.0,
+    "max_angular_speed_rps": 4.0,
+    "obstacle_margin_m": 0.0,
+    "safety_distance_m": 0.05,
+    "derivative_filter": 0.5,
+    "neighbour_timeout_s": 0.5,
+}
+TIMING_DEFAULTS: dict[str, Any] = {
+    "physics_dt_s": 0.002,
+    "delay_s": 0.0,
+    "settle_time_s": 1.0,
+    "goal_tolerance_m": 0.02,
+}
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; raise :class:`ScenarioError` on any problem."""
+    path = str(path)
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = yaml.safe_load(f)
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: is a directory, expected a YAML file") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ScenarioError(f"{path}: {where}invalid YAML: {problem}") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
+    return parse_scenario(data, path)
+
+
+def parse_scenario(data: Any, path: str = "<scenario>") -> Scenario:
+    """Validate an already parsed YAML document (see :func:`load_scenario`)."""
+    rd = _Reader(path)
+    top = rd.mapping(
+        data, "",
+        required={"robots", "formation", "goals", "camera", "control", "timing"},
+        optional={"name", "description", "seed", "kinematics", "sensing", "obstacles", "obstacle_color"},
+    )
+    name = rd.string(top.get("name", Path(path).stem), "name")
+    description = rd.string(top.get("description", ""), "description")
+    seed = rd.integer(top.get("seed", 0), "seed", low=0)
+    kinematics = rd.string(top.get("kinematics", "single_integrator"), "kinematics", KINEMATICS)
+
+    sensing = _parse_sensing(rd, top.get("sensing", {"mode": "camera"}))
+    timing = _parse_timing(rd, top["timing"])
+    camera = _parse_camera(rd, top["camera"])
+    control = _parse_control(rd, top["control"])
+    robots = _parse_robots(rd, top["robots"])
+    obstacles = _parse_obstacles(rd, top.get("obstacles", []))
+    obstacle_color = rd.color(top.get("obstacle_color", [40, 40, 40]), "obstacle_color")
+    formation = _parse_formation(rd, top["formation"], robots)
+    goal_leader, goal_ff = _parse_goals(rd, top["goals"], formation)
+
+    scenario = Scenario(
+        name=name, description=description, path=path, seed=seed, kinematics=kinematics,
+        sensing=sensing, timing=timing, camera=camera, control=control, robots=robots,
+        formation=formation, goal_leader=goal_leader, goal_first_follower=goal_ff,
+        obstacles=obstacles, obstacle_color_bgr=obstacle_color, source=data,
+    )
+    _check_geometry(rd, scenario)
+    _check_appearance(rd, scenario)
+    return scenario
+
+
+def _parse_sensing(rd: _Reader, value: Any) -> Sensing:
+    m = rd.mapping(value, "sensing", required=set(), optional={"mode", "quantize"})
+    return Sensing(
+        mode=rd.string(m.get("mode", "camera"), "sensing.mode", SENSING_MODES),
+        quantize=rd.boolean(m.get("quantize", False), "sensing.quantize"),
+    )
+
+
+def _parse_timing(rd: _Reader, value: Any) -> Timing:
+    m = rd.mapping(value, "timing", required={"frame_rate_hz", "duration_s"},
+                   optional=set(TIMING_DEFAULTS))
+    m = {**TIMING_DEFAULTS, **m}
+    t = Timing(
+        physics_dt_s=rd.number(m["physics_dt_s"], "timing.physics_dt_s", low=0.0, low_open=True, high=0.1),
+        frame_rate_hz=rd.number(m["frame_rate_hz"], "timing.frame_rate_hz", low=0.0, low_open=True, high=10000),
+        delay_s=rd.number(m["delay_s"], "timing.delay_s", low=0.0, high=5.0),
+        duration_s=rd.number(m["duration_s"], "timing.duration_s", low=0.0, low_open=True, high=36000),
+        settle_time_s=rd.number(m["settle_time_s"], "timing.settle_time_s", low=0.0),
+        goal_tolerance_m=rd.number(m["goal_tolerance_m"], "timing.goal_tolerance_m", low=0.0, low_open=True),
+    )
+    if t.physics_dt_s > t.frame_period_s + 1e-12:
+        raise rd.fail("timing.physics_dt_s", f"must not exceed the frame period 1/frame_rate_hz = {t.frame_period_s:g} s")
+    return t
+
+
+def _parse_camera(rd: _Reader, value: Any) -> CameraSpec:
+    intrinsic_keys = {"hfov_deg", "fx_px", "fy_px", "cx_px", "cy_px", "focal_length_mm", "pixel_size_um"}
+    m = rd.mapping(value, "camera", required={"width_px", "height_px"},
+                   optional=intrinsic_keys | set(CAMERA_DEFAULTS))
+    m = {**CAMERA_DEFAULTS, **m}
+    width = rd.integer(m["width_px"], "camera.width_px", low=16)
+    height = rd.integer(m["height_px"], "camera.height_px", low=16)
+
+    given = [k for k in ("hfov_deg", "fx_px", "focal_length_mm") if k in m]
+    if len(given) != 1:
+        raise rd.fail("camera", "give exactly one of hfov_deg, fx_px (with fy_px), "
+                                "focal_length_mm (with pixel_size_um); got "
+                      + (", ".join(given) if given else "none"))
+    if "hfov_deg" in m:
+        hfov = rd.number(m["hfov_deg"], "camera.hfov_deg", low=1.0, high=170.0)
+        fx = (width / 2.0) / math.tan(math.radians(hfov) / 2.0)
+        fy = fx
+        for k in ("fy_px", "pixel_size_um"):
+            if k in m:
+                raise rd.fail(f"camera.{k}", "not allowed with camera.hfov_deg (square pixels are assumed)")
+    elif "fx_px" in m:
+        fx = rd.number(m["fx_px"], "camera.fx_px", low=1.0)
+        if "fy_px" not in m:
+            raise rd.fail("camera.fy_px", "missing required key (needed with camera.fx_px)")
+        fy = rd.number(m["fy_px"], "camera.fy_px", low=1.0)
+    else:
+        f_mm = rd.number(m["focal_length_mm"], "camera.focal_length_mm", low=0.0, low_open=True)
+        if "pixel_size_um" not in m:
+            raise rd.fail("camera.pixel_size_um", "missing required key (needed with camera.focal_length_mm)")
+        pw, ph = rd.vector(m["pixel_size_um"], "camera.pixel_size_um", 2)
+        if pw <= 0 or ph <= 0:
+            raise rd.fail("camera.pixel_size_um", "pixel sizes must be > 0")
+        fx = f_mm * 1000.0 / pw  # a_x = f m_x (paper eq. 8)
+        fy = f_mm * 1000.0 / ph
+    cx = rd.number(m.get("cx_px", (width - 1) / 2.0), "camera.cx_px", low=0.0, high=width - 1)
+    cy = rd.number(m.get("cy_px", (height - 1) / 2.0), "camera.cy_px", low=0.0, high=height - 1)
+    dist = m["distortion"]
+    if not isinstance(dist, (list, tuple)) or len(dist) not in (4, 5):
+        raise rd.fail("camera.distortion", f"expected plumb_bob [k1, k2, p1, p2, k3], got {_describe(dist)}")
+    d = [rd.number(v, f"camera.distortion[{i}]", low=-10, high=10) for i, v in enumerate(dist)]
+    if len(d) == 4:
+        d.append(0.0)
+    return CameraSpec(
+        width_px=width, height_px=height, fx_px=fx, fy_px=fy, cx_px=cx, cy_px=cy,
+        distortion=tuple(d),  # type: ignore[arg-type]
+        mount_height_m=rd.number(m["mount_height_m"], "camera.mount_height_m", low=0.0, low_open=True),
+        pan=rd.string(m["pan"], "camera.pan", PAN_MODES),
+        noise_std=rd.number(m["noise_std"], "camera.noise_std", low=0.0, high=100.0),
+        range_tolerance=rd.number(m["range_tolerance"], "camera.range_tolerance", low=0.0, low_open=True,
+                                  high=1.0, high_open=True),
+    )
+
+
+def _parse_control(rd: _Reader, value: Any) -> ControlParams:
+    m = rd.mapping(value, "control", required={"vbar_mps"}, optional=set(CONTROL_DEFAULTS))
+    m = {**CONTROL_DEFAULTS, **m}
+    k = "control."
+    return ControlParams(
+        vbar_mps=rd.number(m["vbar_mps"], k + "vbar_mps", low=0.0, low_open=True, high=100.0),
+        sigma_l=rd.number(m["sigma_l"], k + "sigma_l", low=0.0, low_open=True, high=1.0, high_open=True),
+        sigma_f=rd.number(m["sigma_f"], k + "sigma_f", low=0.0, low_open=True, high=1.0, high_open=True),
+        eps_k=rd.number(m["eps_k"], k + "eps_k", low=0.0, low_open=True),
+        eps_f=rd.number(m["eps_f"], k + "eps_f", low=0.0, low_open=True),
+        fov_rad=math.radians(rd.number(m["fov_deg"], k + "fov_deg", low=0.0, low_open=True, high=180.0)),
+        alpha=rd.number(m["alpha"], k + "alpha", low=0.0, low_open=True),
+        max_angular_speed_rps=rd.number(m["max_angular_speed_rps"], k + "max_angular_speed_rps",
+                                        low=0.0, low_open=True),
+        obstacle_margin_m=rd.number(m["obstacle_margin_m"], k + "obstacle_margin_m", low=0.0),
+        safety_distance_m=rd.number(m["safety_distance_m"], k + "safety_distance_m", low=0.0),
+        derivative_filter=rd.number(m["derivative_filter"], k + "derivative_filter", low=0.0, low_open=True,
+                                    high=1.0),
+        neighbour_timeout_s=rd.number(m["neighbour_timeout_s"], k + "neighbour_timeout_s", low=0.0, low_open=True),
+    )
+
+
+def _parse_robots(rd: _Reader, value: Any) -> tuple[RobotSpec, ...]:
+    if not isinstance(value, list) or not value:
+        raise rd.fail("robots", f"expected a non-empty list of robots, got {_describe(value)}")
+    robots: list[RobotSpec] = []
+    seen: set[int] = set()
+    for n, item in enumerate(value):
+        key = f"robots[{n}]"
+        m = rd.mapping(item, key, required={"id", "start", "color"},
+                       optional={"radius_m", "marker_height_m", "camera_yaw_deg"})
+        rid = rd.integer(m["id"], key + ".id", low=1)
+        if rid in seen:
+            raise rd.fail(key + ".id", f"duplicate robot id {rid}")
+        seen.add(rid)
+        start = rd.vector(m["start"], key + ".start", 3)
+        start[2] = math.radians(start[2])
+        robots.append(RobotSpec(
+            id=rid,
+            start=start,
+            radius_m=rd.number(m.get("radius_m", 0.045), key + ".radius_m", low=0.0, low_open=True),
+            marker_height_m=rd.number(m.get("marker_height_m", 0.05), key + ".marker_height_m",
+                                      low=0.0, low_open=True),
+            color_bgr=rd.color(m["color"], key + ".color"),
+            camera_yaw_rad=math.radians(rd.number(m.get("camera_yaw_deg", 0.0), key + ".camera_yaw_deg",
+                                                  low=-180.0, high=180.0)),
+        ))
+    if len(robots) < 3:
+        raise rd.fail("robots", f"a formation needs M >= 3 robots, got {len(robots)}")
+    return tuple(robots)
+
+
+def _parse_obstacles(rd: _Reader, value: Any) -> tuple[ObstacleSpec, ...]:
+    if value is None:
+        return ()
+    if not isinstance(value, list):
+        raise rd.fail("obstacles", f"expected a list, got {_describe(value)}")
+    out = []
+    for n, item in enumerate(value):
+        key = f"obstacles[{n}]"
+        m = rd.mapping(item, key, required={"center", "radius_m"}, optional={"height_m"})
+        out.append(ObstacleSpec(
+            center=rd.vector(m["center"], key + ".center", 2),
+            radius_m=rd.number(m["radius_m"], key + ".radius_m", low=0.0, low_open=True),
+            height_m=rd.number(m.get("height_m", 0.1), key + ".height_m", low=0.0, low_open=True),
+        ))
+    return tuple(out)
+
+
+def _parse_formation(rd: _Reader, value: Any, robots: tuple[RobotSpec, ...]) -> Formation:
+    m = rd.mapping(value, "formation", required={"leader", "constraints"}, optional=set())
+    ids = [r.id for r in robots]
+    leader = rd.integer(m["leader"], "formation.leader", low=1)
+    if leader not in ids:
+        raise rd.fail("formation.leader", f"unknown robot id {leader} (robots: {ids})")
+    raw = m["constraints"]
+    if not isinstance(raw, list):
+        raise rd.fail("formation.constraints", f"expected a list, got {_describe(raw)}")
+    constraints: list[Constraint] = []
+    pairs: set[frozenset[int]] = set()
+    for n, item in enumerate(raw):
+        key = f"formation.constraints[{n}]"
+        c = rd.mapping(item, key, required={"follower", "target", "distance_m"}, optional=set())
+        f = rd.integer(c["follower"], key + ".follower", low=1)
+        t = rd.integer(c["target"], key + ".target", low=1)
+        for k, rid in (("follower", f), ("target", t)):
+            if rid not in ids:
+                raise rd.fail(f"{key}.{k}", f"unknown robot id {rid} (robots: {ids})")
+        if f == t:
+            raise rd.fail(key, f"robot {f} cannot follow itself")
+        pair = frozenset((f, t))
+        if pair in pairs:
+            raise rd.fail(key, f"a second constraint between robots {f} and {t}")
+        pairs.add(pair)
+        d = rd.number(c["distance_m"], key + ".distance_m", low=0.0, low_open=True)
+        constraints.append(Constraint(f, t, d))
+
+    M = len(ids)
+    if len(constraints) != 2 * M - 3:
+        raise rd.fail("formation.constraints",
+                      f"a minimally persistent formation of M = {M} robots has 2M-3 = {2 * M - 3} "
+                      f"constraints, got {len(constraints)}")
+    out_deg = {i: [c for c in constraints if c.follower == i] for i in ids}
+    if out_deg[leader]:
+        raise rd.fail("formation.constraints", f"the leader (robot {leader}) must not follow anyone, "
+                                               f"but follows {[c.target for c in out_deg[leader]]}")
+    firsts = [i for i in ids if len(out_deg[i]) == 1]
+    if len(firsts) != 1:
+        raise rd.fail("formation.constraints",
+                      f"exactly one robot (the first follower) must follow one robot, got {firsts or 'none'}")
+    first = firsts[0]
+    if out_deg[first][0].target != leader:
+        raise rd.fail("formation.constraints",
+                      f"the first follower (robot {first}) must follow the leader (robot {leader}), "
+                      f"not robot {out_deg[first][0].target}")
+    for i in ids:
+        if i not in (leader, first) and len(out_deg[i]) != 2:
+            raise rd.fail("formation.constraints",
+                          f"ordinary follower robot {i} must follow exactly two robots, follows {len(out_deg[i])}")
+    # Topological order: every robot after the robots it follows (no cycles).
+    order: list[int] = []
+    placed: set[int] = set()
+    remaining = list(ids)
+    while remaining:
+        ready = [i for i in remaining if all(c.target in placed for c in out_deg[i])]
+        if not ready:
+            raise rd.fail("formation.constraints", f"the constraints form a cycle among robots {sorted(remaining)}")
+        for i in ready:
+            order.append(i)
+            placed.add(i)
+            remaining.remove(i)
+    return Formation(leader=leader, first_follower=first, constraints=tuple(constraints), order=tuple(order))
+
+
+def _parse_goals(rd: _Reader, value: Any, formation: Formation) -> tuple[np.ndarray, np.ndarray]:
+    m = rd.mapping(value, "goals", required={"leader", "first_follower"}, optional=set())
+    g1 = rd.vector(m["leader"], "goals.leader", 2)
+    g2 = rd.vector(m["first_follower"], "goals.first_follower", 2)
+    d21 = formation.neighbours(formation.first_follower)[0][1]
+    dist = float(np.linalg.norm(g1 - g2))
+    if abs(dist - d21) > GOAL_DISTANCE_TOLERANCE_M:
+        raise rd.fail("goals", f"|leader - first_follower| = {dist:.4f} m but the formation needs d_21 = {d21:g} m")
+    return g1, g2
+
+
+def _check_geometry(rd: _Reader, sc: Scenario) -> None:
+    radius = {r.id: r.radius_m for r in sc.robots}
+    for n, c in enumerate(sc.formation.constraints):
+        if c.distance_m <= radius[c.follower] + radius[c.target]:
+            raise rd.fail(f"formation.constraints[{n}].distance_m",
+                          f"d = {c.distance_m:g} m must exceed r_{c.follower} + r_{c.target} = "
+                          f"{radius[c.follower] + radius[c.target]:g} m")
+    realise_formation(sc, rd)
+    for a_i, a in enumerate(sc.robots):
+        for b in sc.robots[a_i + 1:]:
+            gap = float(np.linalg.norm(a.start[:2] - b.start[:2])) - a.radius_m - b.radius_m
+            if gap < 0:
+                raise rd.fail(f"robots[{a_i}].start", f"robots {a.id} and {b.id} overlap at the start")
+        for o_i, o in enumerate(sc.obstacles):
+            if np.linalg.norm(a.start[:2] - o.center) < o.radius_m + a.radius_m:
+                raise rd.fail(f"robots[{a_i}].start", f"robot {a.id} starts inside obstacle {o_i}")
+    for key, goal in (("goals.leader", sc.goal_leader), ("goals.first_follower", sc.goal_first_follower)):
+        for o_i, o in enumerate(sc.obstacles):
+            if np.linalg.norm(goal - o.center) < o.radius_m:
+                raise rd.fail(key, f"goal lies inside obstacle {o_i}")
+
+
+def _check_appearance(rd: _Reader, sc: Scenario) -> None:
+    heights = [(f"robots[{n}].marker_height_m", r.marker_height_m) for n, r in enumerate(sc.robots)]
+    heights += [(f"obstacles[{n}].height_m", o.height_m) for n, o in enumerate(sc.obstacles)]
+    for key, h in heights:
+        if h <= sc.camera.mount_height_m:
+            raise rd.fail(key, f"{h:g} m must exceed camera.mount_height_m = {sc.camera.mount_height_m:g} m "
+                               "(the estimator needs every object to cross the camera's horizon)")
+    hues = []
+    for n, r in enumerate(sc.robots):
+        b, g, rr = (c / 255.0 for c in r.color_bgr)
+        h, s, v = colorsys.rgb_to_hsv(rr, g, b)
+        if s < MIN_ROBOT_SATURATION or v < MIN_ROBOT_VALUE:
+            raise rd.fail(f"robots[{n}].color", f"identity colours must be vivid (HSV saturation >= "
+                                                f"{MIN_ROBOT_SATURATION}, value >= {MIN_ROBOT_VALUE}), "
+                                                f"got s = {s:.2f}, v = {v:.2f}")
+        for m_, (other_id, other_h) in enumerate(hues):
+            diff = abs((h - other_h + 0.5) % 1.0 - 0.5) * 360.0
+            if diff < MIN_HUE_SEPARATION_DEG:
+                raise rd.fail(f"robots[{n}].color", f"hue is only {diff:.1f} deg from robot {other_id}'s; "
+                                                    f"identities need >= {MIN_HUE_SEPARATION_DEG:g} deg")
+        hues.append((r.id, h))
+    b, g, rr = (c / 255.0 for c in sc.obstacle_color_bgr)
+    _, s, v = colorsys.rgb_to_hsv(rr, g, b)
+    if s > MAX_OBSTACLE_SATURATION or v > MAX_OBSTACLE_VALUE:
+        raise rd.fail("obstacle_color", f"obstacles must be dark and grey (saturation <= {MAX_OBSTACLE_SATURATION}, "
+                                        f"value <= {MAX_OBSTACLE_VALUE}), got s = {s:.2f}, v = {v:.2f}")
+
+
+def realise_formation(sc: Scenario, rd: _Reader | None = None) -> dict[int, np.ndarray]:
+    """Positions (world frame) of the formation placed at the goals, each follower on its start side.
+
+    Raises :class:`ScenarioError` if an ordinary follower's two circles do not meet
+    (the distances violate the triangle inequality).
+    """
+    rd = rd or _Reader(sc.path)
+    f = sc.formation
+    pos = {f.leader: sc.goal_leader.copy(), f.first_follower: sc.goal_first_follower.copy()}
+    starts = {r.id: r.start[:2] for r in sc.robots}
+    for i in f.order:
+        if i in pos:
+            continue
+        (j, dij), (k, dik) = f.neighbours(i)
+        base = float(np.linalg.norm(pos[k] - pos[j]))
+        n = next(n for n, c in enumerate(f.constraints) if c.follower == i)
+        if base > dij + dik + 1e-9 or base < abs(dij - dik) - 1e-9 or base < 1e-9:
+            raise rd.fail(f"formation.constraints[{n}]",
+                          f"robot {i} cannot be at {dij:g} m from robot {j} and {dik:g} m from robot {k}: "
+                          f"they are {base:.3f} m apart (triangle inequality)")
+        # Side: the start configuration's side of the line j -> k.
+        sj, sk, si = starts[j], starts[k], starts[i]
+        cross = (sk - sj)[0] * (si - sj)[1] - (sk - sj)[1] * (si - sj)[0]
+        side = 1.0 if cross >= 0 else -1.0
+        a = (dij**2 - dik**2 + base**2) / (2 * base)
+        h = math.sqrt(max(dij**2 - a**2, 0.0))
+        u = (pos[k] - pos[j]) / base
+        perp = np.array([-u[1], u[0]])
+        pos[i] = pos[j] + a * u + side * h * perp
+    return pos
+
+
+# --------------------------------------------------------------------------- vision limits
+
+
+@dataclass(frozen=True)
+class VisionLimit:
+    """Section V-C limits for one constraint: follower sees target at distance d."""
+
+    follower: int
+    target: int
+    distance_m: float
+    marker_height_m: float
+    min_distance_m: float  # whole marker fits the image height: a_y H / N_v
+    max_distance_m: float  # one-pixel error below sigma d: sigma a_y H
+    image_height_px: float  # marker height in the image at d
+    one_pixel_error_m: float  # eq. (11) at d
+
+    @property
+    def feasible(self) -> bool:
+        """True when the constraint's distance lies in the feasible interval."""
+        return self.min_distance_m < self.distance_m < self.max_distance_m
+
+
+def vision_limits(sc: Scenario) -> list[VisionLimit]:
+    """The vision limits of Section V-C for every constraint of the scenario."""
+    a_y = sc.camera.fy_px
+    out = []
+    for c in sc.formation.constraints:
+        H = sc.robot(c.target).marker_height_m
+        h = a_y * H / c.distance_m
+        out.append(VisionLimit(
+            follower=c.follower, target=c.target, distance_m=c.distance_m, marker_height_m=H,
+            min_distance_m=a_y * H / sc.camera.height_px,
+            max_distance_m=sc.camera.range_tolerance * a_y * H,
+            image_height_px=h,
+            one_pixel_error_m=one_pixel_range_error(a_y, H, h),
+        ))
+    return out
+
+
+def one_pixel_range_error(a_y: float, height_m: float, image_height_px: float) -> float:
+    """Eq. (11): the range change of one pixel of image height, a_y H / (h (h + 1))."""
+    return a_y * height_m / (image_height_px * (image_height_px + 1.0))
+
+
+def vision_report(sc: Scenario) -> list[str]:
+    """Human-readable lines of the vision limits (reported, never fatal)."""
+    cam = sc.camera
+    lines = [f"camera: {cam.width_px}x{cam.height_px} px, a_x = {cam.fx_px:.0f} px, a_y = {cam.fy_px:.0f} px, "
+             f"hfov = {math.degrees(cam.hfov_rad):.1f} deg, control FOV = {math.degrees(sc.control.fov_rad):.0f} deg"]
+    for lim in vision_limits(sc):
+        flag = "ok" if lim.feasible else "OUTSIDE"
+        lines.append(
+            f"A{lim.follower} sees A{lim.target} at d = {lim.distance_m:g} m: feasible "
+            f"{lim.min_distance_m:.3f} < d < {lim.max_distance_m:.3f} m [{flag}], image height "
+            f"{lim.image_height_px:.1f} px, one-pixel error {lim.one_pixel_error_m * 1000:.1f} mm "
+            f"({100 * lim.one_pixel_error_m / lim.distance_m:.1f} % of d)")
+    return lines
