@@ -91,7 +91,6 @@ class ObstacleSpec:
 
     center: np.ndarray  # (2,) m
     radius_m: float
-    height_m: float
 
 
 @dataclass(frozen=True)
@@ -186,6 +185,7 @@ class Scenario:
     goal_leader: np.ndarray  # (2,) world frame
     goal_first_follower: np.ndarray  # (2,) world frame
     obstacles: tuple[ObstacleSpec, ...]
+    obstacle_height_m: float  # one height for every obstacle: what a robot knows a priori
     obstacle_color_bgr: tuple[int, int, int]
     source: dict = field(repr=False, default_factory=dict)  # the parsed YAML, for recording
 
@@ -374,7 +374,8 @@ def parse_scenario(data: Any, path: str = "<scenario>") -> Scenario:
     top = rd.mapping(
         data, "",
         required={"robots", "formation", "goals", "camera", "control", "timing"},
-        optional={"name", "description", "seed", "kinematics", "sensing", "obstacles", "obstacle_color"},
+        optional={"name", "description", "seed", "kinematics", "sensing", "obstacles", "obstacle_color",
+                  "obstacle_height_m"},
     )
     name = rd.string(top.get("name", Path(path).stem), "name")
     description = rd.string(top.get("description", ""), "description")
@@ -388,6 +389,7 @@ def parse_scenario(data: Any, path: str = "<scenario>") -> Scenario:
     robots = _parse_robots(rd, top["robots"])
     obstacles = _parse_obstacles(rd, top.get("obstacles", []))
     obstacle_color = rd.color(top.get("obstacle_color", [40, 40, 40]), "obstacle_color")
+    obstacle_height = rd.number(top.get("obstacle_height_m", 0.3), "obstacle_height_m", low=0.0, low_open=True)
     formation = _parse_formation(rd, top["formation"], robots)
     goal_leader, goal_ff = _parse_goals(rd, top["goals"], formation)
 
@@ -395,7 +397,7 @@ def parse_scenario(data: Any, path: str = "<scenario>") -> Scenario:
         name=name, description=description, path=path, seed=seed, kinematics=kinematics,
         sensing=sensing, timing=timing, camera=camera, control=control, robots=robots,
         formation=formation, goal_leader=goal_leader, goal_first_follower=goal_ff,
-        obstacles=obstacles, obstacle_color_bgr=obstacle_color, source=data,
+        obstacles=obstacles, obstacle_height_m=obstacle_height, obstacle_color_bgr=obstacle_color, source=data,
     )
     _check_geometry(rd, scenario)
     _check_appearance(rd, scenario)
@@ -540,11 +542,10 @@ def _parse_obstacles(rd: _Reader, value: Any) -> tuple[ObstacleSpec, ...]:
     out = []
     for n, item in enumerate(value):
         key = f"obstacles[{n}]"
-        m = rd.mapping(item, key, required={"center", "radius_m"}, optional={"height_m"})
+        m = rd.mapping(item, key, required={"center", "radius_m"}, optional=set())
         out.append(ObstacleSpec(
             center=rd.vector(m["center"], key + ".center", 2),
             radius_m=rd.number(m["radius_m"], key + ".radius_m", low=0.0, low_open=True),
-            height_m=rd.number(m.get("height_m", 0.1), key + ".height_m", low=0.0, low_open=True),
         ))
     return tuple(out)
 
@@ -649,7 +650,8 @@ def _check_geometry(rd: _Reader, sc: Scenario) -> None:
 
 def _check_appearance(rd: _Reader, sc: Scenario) -> None:
     heights = [(f"robots[{n}].marker_height_m", r.marker_height_m) for n, r in enumerate(sc.robots)]
-    heights += [(f"obstacles[{n}].height_m", o.height_m) for n, o in enumerate(sc.obstacles)]
+    if sc.obstacles:
+        heights.append(("obstacle_height_m", sc.obstacle_height_m))
     for key, h in heights:
         if h <= sc.camera.mount_height_m:
             raise rd.fail(key, f"{h:g} m must exceed camera.mount_height_m = {sc.camera.mount_height_m:g} m "
