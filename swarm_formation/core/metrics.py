@@ -1,0 +1,152 @@
+"""Trajectory log and the run summary shared by every tool (simulator, launcher, bag analysis).
+
+``summary.json`` keys (kept the same everywhere): ``reached_goal``, ``sim_time_s``,
+``wall_time_s``, ``real_time_factor``, ``final_position_error_m`` (``leader``,
+``first_follower``, ``max``), ``distance_error_m`` (per constraint ``"i-j"``:
+``max`` and ``rms`` of |distance - d_ij|), ``min_robot_distance_m`` (centre to
+centre), ``min_obstacle_clearance_m`` (surface to surface; null without
+obstacles), ``collisions`` (count of contacts begun), plus ``collision_events``
+and ``scenario``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from swarm_formation.core.scenario import Scenario
+
+
+@dataclass
+class TrajectoryLog:
+    """Ground-truth samples of a run: times (N,), poses (N, M, 3), commands (N, M, 3)."""
+
+    robot_ids: tuple[int, ...]
+    times: list[float] = field(default_factory=list)
+    poses: list[np.ndarray] = field(default_factory=list)
+    commands: list[np.ndarray] = field(default_factory=list)
+
+    def append(self, t_s: float, poses: np.ndarray, commands: np.ndarray | None = None) -> None:
+        """Add one sample (poses (M, 3) world frame; commands (M, 3) body frame as applied)."""
+        self.times.append(float(t_s))
+        self.poses.append(np.array(poses, dtype=float))
+        self.commands.append(np.zeros_like(self.poses[-1]) if commands is None else np.array(commands, dtype=float))
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(times (N,), poses (N, M, 3), commands (N, M, 3))."""
+        M = len(self.robot_ids)
+        if not self.times:
+            return np.zeros(0), np.zeros((0, M, 3)), np.zeros((0, M, 3))
+        return np.array(self.times), np.stack(self.poses), np.stack(self.commands)
+
+    def save_csv(self, path: str) -> None:
+        """Write ``t, x_<id>, y_<id>, theta_<id>, vx_<id>, vy_<id>, wz_<id> ...`` one row per sample."""
+        t, p, c = self.arrays()
+        cols = ["t_s"]
+        for rid in self.robot_ids:
+            cols += [f"x{rid}_m", f"y{rid}_m", f"theta{rid}_rad", f"vx{rid}_mps", f"vy{rid}_mps", f"wz{rid}_rps"]
+        rows = [t[:, None]]
+        for m in range(len(self.robot_ids)):
+            rows += [p[:, m, :], c[:, m, :]]
+        np.savetxt(path, np.hstack(rows), delimiter=",", header=",".join(cols), comments="", fmt="%.6f")
+
+
+def constraint_distances(sc: Scenario, poses: np.ndarray) -> dict[str, np.ndarray]:
+    """Distance over time of every constraint, keyed ``"follower-target"``; poses (N, M, 3)."""
+    idx = {rid: n for n, rid in enumerate(sc.robot_ids)}
+    out = {}
+    for c in sc.formation.constraints:
+        d = poses[:, idx[c.follower], :2] - poses[:, idx[c.target], :2]
+        out[f"{c.follower}-{c.target}"] = np.hypot(d[:, 0], d[:, 1])
+    return out
+
+
+def goal_errors(sc: Scenario, pose_row: np.ndarray) -> dict[str, float]:
+    """Distance of leader and first follower to their goals for one (M, 3) pose row."""
+    idx = {rid: n for n, rid in enumerate(sc.robot_ids)}
+    f = sc.formation
+    e1 = float(np.linalg.norm(pose_row[idx[f.leader], :2] - sc.goal_leader))
+    e2 = float(np.linalg.norm(pose_row[idx[f.first_follower], :2] - sc.goal_first_follower))
+    return {"leader": e1, "first_follower": e2, "max": max(e1, e2)}
+
+
+def worst_formation_error(sc: Scenario, pose_row: np.ndarray) -> float:
+    """Largest |distance - d_ij| over the constraints for one (M, 3) pose row."""
+    dists = constraint_distances(sc, pose_row[None])
+    return max(abs(float(dists[f"{c.follower}-{c.target}"][0]) - c.distance_m) for c in sc.formation.constraints)
+
+
+class GoalMonitor:
+    """Decides when a run is done: leader and first follower within tolerance for the settle time."""
+
+    def __init__(self, sc: Scenario) -> None:
+        self.sc = sc
+        self.since: float | None = None
+        self.reached = False
+
+    def update(self, t_s: float, pose_row: np.ndarray) -> bool:
+        """Feed one sample; True once the goal has held for ``settle_time_s``."""
+        ok = goal_errors(self.sc, pose_row)["max"] <= self.sc.timing.goal_tolerance_m
+        if not ok:
+            self.since = None
+            return False
+        if self.since is None:
+            self.since = t_s
+        self.reached = t_s - self.since >= self.sc.timing.settle_time_s - 1e-9
+        return self.reached
+
+
+def summarize(sc: Scenario, log: TrajectoryLog, *, wall_time_s: float, reached_goal: bool,
+              min_robot_distance_m: float | None = None, min_obstacle_clearance_m: float | None = None,
+              collision_events: list | None = None) -> dict:
+    """The summary of a run. Clearances default to what the log's samples show."""
+    t, p, _ = log.arrays()
+    sim_time = float(t[-1]) if len(t) else 0.0
+    dists = constraint_distances(sc, p)
+    dist_err = {}
+    for c in sc.formation.constraints:
+        key = f"{c.follower}-{c.target}"
+        e = np.abs(dists[key] - c.distance_m)
+        dist_err[key] = {"max": float(e.max()) if len(e) else math.nan,
+                         "rms": float(np.sqrt(np.mean(e**2))) if len(e) else math.nan}
+    if min_robot_distance_m is None or min_obstacle_clearance_m is None:
+        rd, oc = sampled_clearances(sc, p)
+        min_robot_distance_m = rd if min_robot_distance_m is None else min_robot_distance_m
+        min_obstacle_clearance_m = oc if min_obstacle_clearance_m is None else min_obstacle_clearance_m
+    events = [e if isinstance(e, dict) else {"t_s": e.t_s, "kind": e.kind, "robot_id": e.robot_id,
+                                             "other": e.other} for e in (collision_events or [])]
+    return {
+        "scenario": sc.name,
+        "reached_goal": bool(reached_goal),
+        "sim_time_s": sim_time,
+        "wall_time_s": float(wall_time_s),
+        "real_time_factor": sim_time / wall_time_s if wall_time_s > 0 else math.inf,
+        "final_position_error_m": goal_errors(sc, p[-1]) if len(p) else None,
+        "distance_error_m": dist_err,
+        "min_robot_distance_m": _finite_or_none(min_robot_distance_m),
+        "min_obstacle_clearance_m": _finite_or_none(min_obstacle_clearance_m),
+        "collisions": len(events),
+        "collision_events": events,
+    }
+
+
+def sampled_clearances(sc: Scenario, poses: np.ndarray) -> tuple[float, float]:
+    """Min centre distance between robots and min robot-obstacle surface clearance over samples."""
+    M = poses.shape[1]
+    xy = poses[:, :, :2]
+    rd = math.inf
+    for a in range(M):
+        for b in range(a + 1, M):
+            rd = min(rd, float(np.min(np.hypot(*(xy[:, a] - xy[:, b]).T))))
+    oc = math.inf
+    radii = [r.radius_m for r in sc.robots]
+    for o in sc.obstacles:
+        for a in range(M):
+            oc = min(oc, float(np.min(np.hypot(*(xy[:, a] - o.center).T))) - o.radius_m - radii[a])
+    return rd, oc
+
+
+def _finite_or_none(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)

@@ -1,0 +1,244 @@
+"""The simulated world: ground truth kinematics, camera frames, command delay, collisions.
+
+One :class:`World` is shared by the in-process simulator (``core.simulator``) and
+the ROS ``world`` node, so the two produce the same trajectories for the same
+scenario and seed. The world never runs a controller: it renders what each
+robot's camera sees, reports each robot's own odometry, and applies the body-frame
+commands it is given after the scenario's delay.
+
+Time model: frame k is captured at ``t_k = k / frame_rate_hz``; a command computed
+from frame k is applied from ``t_k + delay_s`` on (zero-order hold) until the next
+command of that robot takes over. Kinematics are integrated exactly for constant
+commands, so the physics step only sets how often collisions and clearances are
+checked.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from swarm_formation.core.detections import OBSTACLE, ROBOT, Detection, from_range_bearing
+from swarm_formation.core.geometry import relative_pose, world_to_frame, wrap_angle
+from swarm_formation.core.scenario import Scenario
+
+
+@dataclass
+class CollisionEvent:
+    """The start of a contact between a robot and another robot or an obstacle."""
+
+    t_s: float
+    kind: str  # 'robot' | 'obstacle'
+    robot_id: int
+    other: int  # robot id, or obstacle index
+
+
+@dataclass
+class _Pending:
+    due_s: float
+    cmd: np.ndarray = field(repr=False)
+
+
+def integrate_pose(pose: np.ndarray, cmd_body: np.ndarray, dt: float, kinematics: str) -> np.ndarray:
+    """Exact integration of a constant body-frame command over ``dt`` seconds.
+
+    Parameters
+    ----------
+    pose : (3,) [x, y, theta] world frame.
+    cmd_body : (3,) [vx, vy, wz] body frame (m/s, m/s, rad/s). The single integrator
+        ignores wz and moves without turning; the unicycle ignores vy.
+    """
+    x, y, th = pose
+    if kinematics == "single_integrator":
+        c, s = math.cos(th), math.sin(th)
+        return np.array([x + (c * cmd_body[0] - s * cmd_body[1]) * dt,
+                         y + (s * cmd_body[0] + c * cmd_body[1]) * dt, th])
+    v, w = cmd_body[0], cmd_body[2]
+    if abs(w) < 1e-9:
+        return np.array([x + v * math.cos(th) * dt, y + v * math.sin(th) * dt, th])
+    th2 = th + w * dt
+    return np.array([x + v / w * (math.sin(th2) - math.sin(th)),
+                     y - v / w * (math.cos(th2) - math.cos(th)), float(wrap_angle(th2))])
+
+
+class World:
+    """Ground truth of one run."""
+
+    def __init__(self, scenario: Scenario, *, sensing: str | None = None) -> None:
+        self.scenario = scenario
+        self.sensing = sensing or scenario.sensing.mode
+        self.ids = scenario.robot_ids
+        self.index = {rid: n for n, rid in enumerate(self.ids)}
+        self.starts = np.array([r.start for r in scenario.robots], dtype=float)
+        self.poses = self.starts.copy()
+        self.radii = np.array([r.radius_m for r in scenario.robots])
+        self.applied = np.zeros((len(self.ids), 3))
+        self.pending: list[list[_Pending]] = [[] for _ in self.ids]
+        self.t_s = 0.0
+        self.rng = np.random.default_rng(scenario.seed)
+        self.collisions: list[CollisionEvent] = []
+        self._in_contact: set[tuple[str, int, int]] = set()
+        self.min_robot_distance_m = math.inf
+        self.min_obstacle_clearance_m = math.inf
+        self._obst_c = np.array([o.center for o in scenario.obstacles]).reshape(-1, 2)
+        self._obst_r = np.array([o.radius_m for o in scenario.obstacles])
+        self._renderer = None
+        self._check_clearances()
+
+    # ------------------------------------------------------------------ time
+
+    def frame_time(self, k: int) -> float:
+        """Capture time of frame ``k`` (s)."""
+        return k / self.scenario.timing.frame_rate_hz
+
+    def command_due_time(self, stamp_s: float) -> float:
+        """When a command computed from a frame captured at ``stamp_s`` takes effect."""
+        return stamp_s + self.scenario.timing.delay_s
+
+    def command(self, robot_id: int, cmd_body: np.ndarray, stamp_s: float) -> None:
+        """Queue a body-frame command [vx, vy, wz] computed from the frame captured at ``stamp_s``."""
+        cmd = np.asarray(cmd_body, dtype=float).reshape(3)
+        if not np.all(np.isfinite(cmd)):
+            raise ValueError(f"robot {robot_id}: command must be finite, got {cmd}")
+        due = max(self.command_due_time(stamp_s), self.t_s)
+        queue = self.pending[self.index[robot_id]]
+        queue.append(_Pending(due, cmd))
+        queue.sort(key=lambda p: p.due_s)
+
+    def advance(self, t_target_s: float) -> None:
+        """Integrate up to ``t_target_s``, applying queued commands exactly at their due times."""
+        dt_max = self.scenario.timing.physics_dt_s
+        kin = self.scenario.kinematics
+        while self.t_s < t_target_s - 1e-12:
+            self._apply_due()
+            t_next = min(t_target_s, self.t_s + dt_max)
+            due = [q[0].due_s for q in self.pending if q]
+            if due:
+                t_next = min(t_next, max(min(due), self.t_s))
+            if t_next <= self.t_s:  # a command is due now; loop to apply it
+                continue
+            dt = t_next - self.t_s
+            for n in range(len(self.ids)):
+                if np.any(self.applied[n]):
+                    self.poses[n] = integrate_pose(self.poses[n], self.applied[n], dt, kin)
+            self.t_s = t_next
+            self._check_clearances()
+        self.t_s = max(self.t_s, t_target_s)
+        self._apply_due()
+
+    def _apply_due(self) -> None:
+        for n, queue in enumerate(self.pending):
+            while queue and queue[0].due_s <= self.t_s + 1e-12:
+                self.applied[n] = queue.pop(0).cmd
+
+    # ------------------------------------------------------------------ safety metrics
+
+    def _check_clearances(self) -> None:
+        p = self.poses[:, :2]
+        M = len(self.ids)
+        if M > 1:
+            diff = p[:, None, :] - p[None, :, :]
+            dist = np.hypot(diff[..., 0], diff[..., 1])
+            iu = np.triu_indices(M, 1)
+            self.min_robot_distance_m = min(self.min_robot_distance_m, float(dist[iu].min()))
+            gaps = dist - self.radii[:, None] - self.radii[None, :]
+            for a, b in zip(*iu):
+                self._contact("robot", int(a), int(b), gaps[a, b] < 0)
+        if len(self._obst_r):
+            d = p[:, None, :] - self._obst_c[None, :, :]
+            clear = np.hypot(d[..., 0], d[..., 1]) - self._obst_r[None, :] - self.radii[:, None]
+            self.min_obstacle_clearance_m = min(self.min_obstacle_clearance_m, float(clear.min()))
+            for a in range(M):
+                for o in range(len(self._obst_r)):
+                    self._contact("obstacle", a, o, clear[a, o] < 0)
+
+    def _contact(self, kind: str, a: int, b: int, touching: bool) -> None:
+        key = (kind, a, b)
+        if touching and key not in self._in_contact:
+            self._in_contact.add(key)
+            other = self.ids[b] if kind == "robot" else b
+            self.collisions.append(CollisionEvent(self.t_s, kind, self.ids[a], other))
+        elif not touching:
+            self._in_contact.discard(key)
+
+    # ------------------------------------------------------------------ what a robot can know
+
+    def odom(self, robot_id: int) -> np.ndarray:
+        """The robot's own odometry pose [x, y, theta]: its pose in its start frame."""
+        n = self.index[robot_id]
+        return relative_pose(self.starts[n], self.poses[n])
+
+    def camera_yaw_body(self, robot_id: int) -> float:
+        """The camera's yaw relative to the body: fixed mount, or stabilised in the odom frame."""
+        mount = self.scenario.robot(robot_id).camera_yaw_rad
+        if self.scenario.camera.pan == "stabilized":
+            return float(wrap_angle(mount - self.odom(robot_id)[2]))
+        return mount
+
+    def camera_yaw_world(self, robot_id: int) -> float:
+        """The camera's yaw in the world frame."""
+        n = self.index[robot_id]
+        return float(wrap_angle(self.poses[n, 2] + self.camera_yaw_body(robot_id)))
+
+    @property
+    def renderer(self):
+        """The frame renderer (built on first use: ideal sensing needs none)."""
+        if self._renderer is None:
+            from swarm_formation.core.camera import PinholeCamera
+            from swarm_formation.core.renderer import Renderer
+
+            sc = self.scenario
+            self._renderer = Renderer(
+                PinholeCamera.from_spec(sc.camera), sc.camera.mount_height_m, list(sc.robots),
+                [(o.center, o.radius_m) for o in sc.obstacles], sc.obstacle_height_m, sc.obstacle_color_bgr)
+        return self._renderer
+
+    def render(self, robot_id: int) -> np.ndarray:
+        """The robot's camera frame now (HxWx3 uint8 BGR). Draws pixel noise from the world's generator."""
+        n = self.index[robot_id]
+        cam = self.scenario.camera
+        return self.renderer.render(self.poses[n, :2], self.camera_yaw_world(robot_id), self.poses[:, :2],
+                                    exclude_index=n, rng=self.rng if cam.noise_std > 0 else None,
+                                    noise_std=cam.noise_std)
+
+    def ideal_detections(self, robot_id: int, stamp_s: float) -> list[Detection]:
+        """Geometric detections of what is inside the camera's field of view (no occlusion).
+
+        With ``sensing.quantize`` the range is rounded as a camera would: the marker's
+        image height and the centre column to whole pixels.
+        """
+        sc = self.scenario
+        n = self.index[robot_id]
+        pose = self.poses[n]
+        yaw_body = self.camera_yaw_body(robot_id)
+        half_fov = sc.camera.hfov_rad / 2.0
+        out: list[Detection] = []
+        objects = [(ROBOT, rid, self.poses[m, :2], self.radii[m], sc.robot(rid).marker_height_m)
+                   for m, rid in enumerate(self.ids) if m != n]
+        objects += [(OBSTACLE, 0, o.center, o.radius_m, sc.obstacle_height_m) for o in sc.obstacles]
+        for kind, rid, centre, radius, height in objects:
+            p = world_to_frame(pose, centre)
+            rng_m = float(np.hypot(*p))
+            bearing = math.atan2(p[1], p[0])
+            psi = float(wrap_angle(bearing - yaw_body))  # bearing in the camera frame
+            if rng_m <= radius or abs(psi) > half_fov:
+                continue
+            if sc.sensing.quantize:
+                rng_m, psi = _quantize(rng_m, psi, radius, height, sc.camera.fx_px, sc.camera.fy_px)
+                bearing = psi + yaw_body
+            out.append(from_range_bearing(kind, rid, rng_m, bearing, radius, stamp_s))
+        return out
+
+    def ground_truth(self) -> np.ndarray:
+        """World poses (M, 3), robots in scenario order."""
+        return self.poses.copy()
+
+
+def _quantize(range_m: float, psi: float, radius: float, height: float, fx: float, fy: float) -> tuple[float, float]:
+    z_near = (range_m - radius) * math.cos(psi)
+    h_px = max(1.0, round(fy * height / z_near))
+    u_px = round(fx * math.tan(psi))
+    psi_q = math.atan2(u_px, fx)
+    return fy * height / h_px / math.cos(psi_q) + radius, psi_q
