@@ -1,0 +1,271 @@
+"""The control laws (2)-(7) of the paper and the practical layers around them, as pure functions.
+
+Every function takes and returns numpy arrays and keeps no state. Positions are
+relative to the agent (the agent is at the origin), in the agent's own
+non-rotating odometry axes (see ``docs/CONTROL.md``); metres, m/s, radians.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from swarm_formation.core.geometry import wrap_angle
+from swarm_formation.core.scenario import ControlParams
+
+# Norms below this are treated as zero: direction undefined (m or m/s).
+TINY = 1e-12
+
+
+def _vec2(x: np.ndarray | Sequence[float], name: str) -> np.ndarray:
+    v = np.asarray(x, dtype=float)
+    if v.shape != (2,):
+        raise ValueError(f"{name} must be a 2-vector, got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be finite, got {v}")
+    return v
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def ramp(e: float, eps: float) -> float:
+    """The paper's ramp: 0 for e < eps, (e - eps) / eps for eps <= e < 2 eps, 1 for e >= 2 eps."""
+    if not eps > 0:
+        raise ValueError(f"ramp: eps must be > 0, got {eps}")
+    if e < eps:
+        return 0.0
+    if e < 2.0 * eps:
+        return (e - eps) / eps
+    return 1.0
+
+
+def unit(x: np.ndarray) -> np.ndarray:
+    """``x / ||x||`` (2,); the zero vector when ``x`` is (numerically) zero."""
+    x = np.asarray(x, dtype=float)
+    n = float(np.linalg.norm(x))
+    return x / n if n > TINY else np.zeros_like(x)
+
+
+def perp(x: np.ndarray) -> np.ndarray:
+    """``x`` turned by +90 degrees: ``(-x_y, x_x)`` (2,)."""
+    return np.array([-x[1], x[0]], dtype=float)
+
+
+def saturate(v: np.ndarray, vbar: float) -> np.ndarray:
+    """``v`` (2,) with its norm clipped to ``vbar`` (m/s), direction kept."""
+    if vbar < 0:
+        raise ValueError(f"saturate: vbar must be >= 0, got {vbar}")
+    v = np.asarray(v, dtype=float)
+    n = float(np.linalg.norm(v))
+    return v * (vbar / n) if n > vbar else v.copy()
+
+
+def _sgn(x: float) -> float:
+    """Sign with sgn(0) = +1: the laws need a definite side, and +1 is a deterministic choice."""
+    return -1.0 if x < 0 else 1.0
+
+
+# --------------------------------------------------------------------------- eqs. (2)-(5)
+
+
+def leader_velocity(p_goal_rel: np.ndarray, params: ControlParams) -> np.ndarray:
+    """Eq. (2): ``sigma_l vbar ramp(||p_1f||; eps_f) u(p_1f)`` (2,), m/s.
+
+    ``p_goal_rel`` (2,) is the (possibly virtual) target relative to the leader, m.
+    """
+    p = _vec2(p_goal_rel, "p_goal_rel")
+    v = params.sigma_l * params.vbar_mps * ramp(float(np.linalg.norm(p)), params.eps_f) * unit(p)
+    return saturate(v, params.vbar_mps)
+
+
+def first_follower_velocity(p_leader_rel: np.ndarray, p_goal_rel: np.ndarray, v_leader_ff: np.ndarray,
+                            d21: float, params: ControlParams) -> np.ndarray:
+    """Eqs. (3)-(4): the first follower's velocity (2,), m/s, saturated to vbar.
+
+    Parameters
+    ----------
+    p_leader_rel : (2,) the leader relative to the first follower, m.
+    p_goal_rel : (2,) the (possibly virtual) target relative to the first follower, m.
+    v_leader_ff : (2,) the estimate of the leader's velocity fed forward, m/s.
+    d21 : the distance to keep to the leader, m.
+    """
+    p1 = _vec2(p_leader_rel, "p_leader_rel")
+    p2f = _vec2(p_goal_rel, "p_goal_rel")
+    ff = _vec2(v_leader_ff, "v_leader_ff")
+    if not d21 > 0:
+        raise ValueError(f"first_follower_velocity: d21 must be > 0, got {d21}")
+    vbar = params.vbar_mps
+    delta = float(p1 @ p1) - d21**2
+    beta = ramp(abs(delta), params.eps_k)
+    # sgn(delta), not the printed sgn(|delta|): toward the leader when too far, away when too close.
+    v21 = vbar * _sgn(delta) * unit(p1)
+    d_perp = perp(unit(p1))
+    phi = math.atan2(p1[0] * p2f[1] - p1[1] * p2f[0], float(p1 @ p2f))  # angle p1 -> p2f
+    phi = wrap_angle(phi)
+    if abs(phi) > params.fov_rad:
+        v22 = params.sigma_f * vbar * d_perp
+    else:
+        beta_f = ramp(float(np.linalg.norm(p2f)), params.eps_f)
+        v22 = params.sigma_f * vbar * beta_f * _sgn(float(p2f @ d_perp)) * d_perp
+    v = beta * v21 + math.sqrt(max(0.0, 1.0 - beta**2)) * v22 + ff
+    return saturate(v, vbar)
+
+
+def circle_intersection_target(p_j: np.ndarray, p_k: np.ndarray, d_ij: float, d_ik: float
+                               ) -> tuple[np.ndarray, bool]:
+    """The desired position ``p_id`` (2,) of an ordinary follower, and whether it is exact.
+
+    Exact case: of the two intersections of ``C(p_j, d_ij)`` and ``C(p_k, d_ik)``
+    (positions relative to the agent, at the origin), the one closer to the origin
+    (a tie, agent on the line of centres, picks the +90 degree side of p_j -> p_k).
+
+    Fallback (the circles do not meet, ``exact`` False): the least-squares point,
+    minimising ``(|p - p_j| - d_ij)^2 + (|p - p_k| - d_ik)^2``:
+
+    - too far apart (D > d_ij + d_ik): on the segment, splitting the gap
+      ``g = D - d_ij - d_ik`` equally: ``p_j + (d_ij + g/2) u``;
+    - one inside the other (D < |d_ij - d_ik|): on the ray from the larger
+      circle's centre through the smaller one's, at ``(d_big + D + d_small) / 2``
+      from the larger centre (both distance errors are then ``g/2``, with
+      ``g = |d_ij - d_ik| - D``);
+    - coincident centres (D = 0): every point at ``(d_ij + d_ik) / 2`` from the centre
+      is optimal; take the one toward the agent (along +x if the agent is at the centre).
+
+    Each fallback meets the exact solution continuously at tangency.
+    """
+    pj = _vec2(p_j, "p_j")
+    pk = _vec2(p_k, "p_k")
+    if not (d_ij > 0 and d_ik > 0):
+        raise ValueError(f"circle_intersection_target: distances must be > 0, got {d_ij}, {d_ik}")
+    base = pk - pj
+    dist = float(np.linalg.norm(base))
+    if dist <= TINY:
+        toward = unit(-pj)
+        if not np.any(toward):
+            toward = np.array([1.0, 0.0])
+        return pj + 0.5 * (d_ij + d_ik) * toward, False
+    u = base / dist
+    if dist > d_ij + d_ik:
+        return pj + (d_ij + 0.5 * (dist - d_ij - d_ik)) * u, False
+    if dist < abs(d_ij - d_ik):
+        if d_ij > d_ik:
+            return pj + 0.5 * (d_ij + dist + d_ik) * u, False
+        return pk - 0.5 * (d_ik + dist + d_ij) * u, False
+    a = (d_ij**2 - d_ik**2 + dist**2) / (2.0 * dist)
+    h = math.sqrt(max(d_ij**2 - a**2, 0.0))  # rounding can make a tangent pair's h^2 slightly negative
+    mid = pj + a * u
+    up, down = mid + h * perp(u), mid - h * perp(u)
+    return (up if np.linalg.norm(up) <= np.linalg.norm(down) else down), True
+
+
+def ordinary_follower_velocity(p_id_rel: np.ndarray, p_id_dot: np.ndarray, params: ControlParams
+                               ) -> np.ndarray:
+    """Eq. (5): ``vbar ramp(||p_id||; eps_k) u(p_id) + p_id'`` (2,), m/s, saturated to vbar.
+
+    ``p_id_rel`` (2,) is the desired position relative to the agent (m); ``p_id_dot``
+    (2,) the derivative of the desired point's odom-frame position (m/s).
+    """
+    p = _vec2(p_id_rel, "p_id_rel")
+    pdot = _vec2(p_id_dot, "p_id_dot")
+    v = params.vbar_mps * ramp(float(np.linalg.norm(p)), params.eps_k) * unit(p) + pdot
+    return saturate(v, params.vbar_mps)
+
+
+# --------------------------------------------------------------------------- eq. (6)
+
+
+def segment_intersects_disk(a: np.ndarray, b: np.ndarray, c: np.ndarray, R: float) -> bool:  # noqa: N803
+    """True when the segment ``a``-``b`` (2,) meets the closed disk of centre ``c`` (2,), radius ``R`` (m)."""
+    a = _vec2(a, "a")
+    b = _vec2(b, "b")
+    c = _vec2(c, "c")
+    if R < 0:
+        raise ValueError(f"segment_intersects_disk: R must be >= 0, got {R}")
+    ab = b - a
+    L2 = float(ab @ ab)  # noqa: N806
+    t = 0.0 if L2 <= TINY else min(1.0, max(0.0, float((c - a) @ ab) / L2))
+    return float(np.linalg.norm(a + t * ab - c)) <= R
+
+
+def los_virtual_target(p_goal_rel: np.ndarray, obstacles: Sequence[tuple[np.ndarray, float]]
+                       ) -> tuple[np.ndarray, bool]:
+    """Eq. (6), line-of-sight avoidance: the (virtual) target (2,) and whether the sight line is blocked.
+
+    ``obstacles`` holds ``(c_rel (2,), R)`` disks relative to the agent (already
+    inflated as the caller wants). P = the disks meeting the segment from the agent
+    to its target. Empty: the target itself. Otherwise the unit vector
+    ``sgn(xi . d) d`` with ``d = perp(u(p_goal))`` and ``xi = u(sum u(-c))``: a step
+    perpendicular to the sight line, away from the blocking disks (a tie picks +d).
+    """
+    goal = _vec2(p_goal_rel, "p_goal_rel")
+    origin = np.zeros(2)
+    blocking = [_vec2(c, "obstacle centre") for c, R in obstacles if segment_intersects_disk(origin, goal, c, R)]
+    if not blocking:
+        return goal.copy(), False
+    xi = unit(np.sum([unit(-c) for c in blocking], axis=0))
+    d = perp(unit(goal))
+    return _sgn(float(xi @ d)) * d, True
+
+
+# --------------------------------------------------------------------------- Section V
+
+
+def unicycle_tracking(v_des: np.ndarray, theta: float, alpha: float, max_w: float) -> tuple[float, float]:
+    """Section V-A, eq. (7): linear and angular speed ``(v m/s, w rad/s)`` tracking ``v_des`` (2,).
+
+    ``theta_d = atan2(v_y, v_x)``, ``w = -alpha wrap(theta - theta_d)`` clipped to
+    ``+-max_w``, ``v = ||v_des|| max(0, cos(theta - theta_d))``. The cosine factor is
+    a "more sophisticated controller" the paper allows: its ``v = ||v_i||`` drives
+    away from the desired direction while the robot still faces backwards.
+    """
+    vd = _vec2(v_des, "v_des")
+    if not alpha > 0:
+        raise ValueError(f"unicycle_tracking: alpha must be > 0, got {alpha}")
+    if not max_w > 0:
+        raise ValueError(f"unicycle_tracking: max_w must be > 0, got {max_w}")
+    speed = float(np.linalg.norm(vd))
+    if speed <= TINY:
+        return 0.0, 0.0
+    err = wrap_angle(theta - math.atan2(vd[1], vd[0]))
+    w = min(max_w, max(-max_w, -alpha * err))
+    return speed * max(0.0, math.cos(err)), w
+
+
+def collision_safety(v: np.ndarray, others: Sequence[tuple[np.ndarray, float]], safety_distance: float,
+                     passes: int = 8) -> np.ndarray:
+    """Section V-D, a low-level collision layer: ``v`` (2,) with approach components removed.
+
+    ``others`` holds ``(p_rel (2,), radius_sum)`` pairs: an object's centre relative
+    to the agent and the sum of the two radii (m). For each object whose surface gap
+    ``|p| - radius_sum`` is below ``safety_distance`` (m), the speed toward it may be
+    at most ``(1 - k)`` times the original approach speed, ``k = 1 - gap /
+    safety_distance`` (k = 1 at contact or overlap); tangential and away components
+    are kept. The gap then decays at most exponentially and does not close. Each
+    constraint is a half-plane containing the zero velocity, so projecting onto it
+    never adds speed; the projections are repeated (``passes``) because meeting one
+    constraint can break another (objects on opposite sides).
+    """
+    v0 = _vec2(v, "v")
+    if safety_distance < 0:
+        raise ValueError(f"collision_safety: safety_distance must be >= 0, got {safety_distance}")
+    limits = []  # (unit vector toward the object, largest allowed speed along it)
+    for p, radius_sum in others:
+        n = unit(_vec2(p, "object position"))
+        gap = float(np.linalg.norm(p)) - radius_sum
+        if gap < safety_distance and np.any(n):
+            k = 1.0 if gap <= 0 else 1.0 - gap / safety_distance
+            limits.append((n, (1.0 - k) * max(0.0, float(v0 @ n))))
+    out = v0.copy()
+    for _ in range(passes):
+        changed = False
+        for n, allowed in limits:
+            excess = float(out @ n) - allowed
+            if excess > TINY:
+                out -= excess * n
+                changed = True
+        if not changed:
+            break
+    return out
