@@ -1,0 +1,100 @@
+"""Command line of the in-process simulator.
+
+    python -m swarm_formation.sim --config config/paper_fig5.yaml --out out/fig5
+
+writes ``summary.json``, ``trajectory.csv``, ``paths.png``, ``distances.png``,
+``ranges.png`` and ``speeds.png`` into ``--out``. Exit status: 0 when the goal
+was reached without collision, 1 when the run failed, 2 on a bad scenario or
+bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from dataclasses import replace
+
+import numpy as np
+
+from swarm_formation.core.errors import ScenarioError
+from swarm_formation.core.scenario import load_scenario, vision_report
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m swarm_formation.sim", description=__doc__.split("\n\n")[0])
+    p.add_argument("--config", required=True, help="scenario YAML (see docs/SCENARIO_FORMAT.md)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--sensing", choices=("camera", "ideal"), help="override the scenario's sensing mode")
+    p.add_argument("--quantize", action="store_true", help="ideal sensing rounded to whole pixels")
+    p.add_argument("--duration", type=float, help="override timing.duration_s (s)")
+    p.add_argument("--seed", type=int, help="override the scenario's seed")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        sc = load_scenario(args.config)
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.duration is not None:
+        if not args.duration > 0:
+            print(f"error: --duration must be > 0, got {args.duration}", file=sys.stderr)
+            return 2
+        sc = replace(sc, timing=replace(sc.timing, duration_s=args.duration))
+    if args.seed is not None:
+        sc = replace(sc, seed=args.seed)
+    if args.sensing or args.quantize:
+        sc = replace(sc, sensing=replace(sc.sensing, mode=args.sensing or sc.sensing.mode,
+                                         quantize=args.quantize or sc.sensing.quantize))
+    from swarm_formation.core.simulator import simulate
+
+    if not args.quiet:
+        for line in vision_report(sc):
+            print(f"[vision] {line}")
+    result = simulate(sc, progress=None if args.quiet else _progress(sc))
+    write_outputs(result, args.out, plots=not args.no_plots)
+    s = result.summary
+    print(json.dumps({k: s[k] for k in ("reached_goal", "sim_time_s", "wall_time_s", "real_time_factor",
+                                         "final_position_error_m", "collisions")}, indent=None))
+    return 0 if s["reached_goal"] and s["collisions"] == 0 else 1
+
+
+def _progress(sc):
+    from swarm_formation.core.metrics import goal_errors, worst_formation_error
+
+    def show(t_s: float, world) -> None:
+        gt = world.ground_truth()
+        print(f"[sim] t = {t_s:6.1f} s  goal error {goal_errors(sc, gt)['max']:.3f} m  "
+              f"worst formation error {worst_formation_error(sc, gt):.3f} m", flush=True)
+
+    return show
+
+
+def write_outputs(result, out_dir: str, plots: bool = True) -> None:
+    """summary.json, trajectory.csv and the figures of one simulated run."""
+    from swarm_formation.core import plots as P
+
+    os.makedirs(out_dir, exist_ok=True)
+    with open(os.path.join(out_dir, "summary.json"), "w", encoding="utf-8") as f:
+        json.dump(result.summary, f, indent=2)
+    result.log.save_csv(os.path.join(out_dir, "trajectory.csv"))
+    if not plots:
+        return
+    t, p, c = result.log.arrays()
+    sc = result.scenario
+    P.plot_paths(sc, t, p, os.path.join(out_dir, "paths.png"))
+    P.plot_distances(sc, t, p, os.path.join(out_dir, "distances.png"))
+    P.plot_speeds(sc, t, c, os.path.join(out_dir, "speeds.png"))
+    samples = {k: np.array(v) for k, v in result.ranges.samples.items()}
+    if samples:
+        P.plot_ranges(sc, samples, os.path.join(out_dir, "ranges.png"))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,169 @@
+"""Scenario loading and validation: every bad input is one line naming file and key."""
+
+from __future__ import annotations
+
+import copy
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from swarm_formation.core.errors import ScenarioError
+from swarm_formation.core.scenario import (
+    load_scenario,
+    one_pixel_range_error,
+    realise_formation,
+    vision_limits,
+    vision_report,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+FIG5 = REPO / "config" / "paper_fig5.yaml"
+
+
+def base() -> dict:
+    return yaml.safe_load(FIG5.read_text())
+
+
+def write(tmp_path: Path, data, name: str = "s.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data) if not isinstance(data, str) else data)
+    return p
+
+
+def expect_error(tmp_path: Path, data, match: str) -> str:
+    p = write(tmp_path, data)
+    with pytest.raises(ScenarioError, match=match) as info:
+        load_scenario(p)
+    msg = str(info.value)
+    assert msg.startswith(str(p) + ": "), msg
+    assert "\n" not in msg
+    return msg
+
+
+@pytest.mark.parametrize("cfg", sorted((REPO / "config").glob("paper_fig*.yaml")), ids=lambda p: p.stem)
+def test_shipped_scenarios_load(cfg: Path) -> None:
+    sc = load_scenario(cfg)
+    assert sc.formation.leader == 1 and sc.formation.first_follower == 2
+    assert len(sc.formation.constraints) == 2 * len(sc.robots) - 3
+    assert all(lim.feasible for lim in vision_limits(sc))
+
+
+def test_roles_order_and_goal_in_start_frame(tmp_path: Path) -> None:
+    data = base()
+    data["robots"][0]["start"] = [1.732, 0.0, 90.0]  # leader faces +y
+    sc = load_scenario(write(tmp_path, data))
+    assert sc.formation.order == (1, 2, 3, 4)
+    assert sc.formation.role(3) == "ordinary_follower"
+    assert sc.formation.neighbours(4) == [(3, 1.0), (2, 1.0)]
+    # goal (5.732, 1.5) seen from (1.732, 0) facing +y: 1.5 ahead, 4 to the right.
+    np.testing.assert_allclose(sc.goal_in_start_frame(1), [1.5, -4.0], atol=1e-12)
+    assert sc.goal_in_start_frame(3) is None
+
+
+def test_camera_from_focal_length_matches_paper_coefficients(tmp_path: Path) -> None:
+    data = base()
+    data["camera"]["focal_length_mm"] = 10.0  # the paper's lens: a_x = 1389, a_y = 1786 (eq. 8)
+    sc = load_scenario(write(tmp_path, data))
+    assert round(sc.camera.fx_px) == 1389 and round(sc.camera.fy_px) == 1786
+    assert math.degrees(sc.camera.hfov_rad) == pytest.approx(20.9, abs=0.1)
+
+
+def test_vision_limits_hand_worked() -> None:
+    # Paper V-C: a_y = 1786, H = 0.05, 492 rows, sigma 2 %: 0.18 < d0 < 1.79 m.
+    sc = load_scenario(FIG5)
+    lim = vision_limits(sc)[0]
+    a_y, H = sc.camera.fy_px, 0.16
+    assert lim.min_distance_m == pytest.approx(a_y * H / 492)
+    assert lim.max_distance_m == pytest.approx(0.02 * a_y * H)
+    assert one_pixel_range_error(1786, 0.05, 89.3) == pytest.approx(1786 * 0.05 / (89.3 * 90.3))
+    assert 1786 * 0.05 / 492 == pytest.approx(0.1815, abs=1e-4)
+    assert any("feasible" in line for line in vision_report(sc))
+
+
+def test_realised_goal_formation_is_the_rhombus() -> None:
+    sc = load_scenario(FIG5)
+    pos = realise_formation(sc)
+    for c in sc.formation.constraints:
+        assert np.linalg.norm(pos[c.follower] - pos[c.target]) == pytest.approx(c.distance_m, abs=1e-4)
+    np.testing.assert_allclose(pos[3], [4.866, 2.0], atol=2e-3)  # start side of A3 kept (left of 1->2)
+
+
+@pytest.mark.parametrize(
+    "mutate, match",
+    [
+        (lambda d: d.pop("robots"), r"robots: missing required key"),
+        (lambda d: d.update(colour=1), r"colour: unknown key"),
+        (lambda d: d["control"].update(vbar_mps="fast"), r"control\.vbar_mps: expected a number"),
+        (lambda d: d["control"].update(vbar_mps=float("nan")), r"control\.vbar_mps: must be finite"),
+        (lambda d: d["control"].update(sigma_l=1.5), r"control\.sigma_l: must be < 1"),
+        (lambda d: d["timing"].update(frame_rate_hz=float("inf")), r"timing\.frame_rate_hz: must be finite"),
+        (lambda d: d["timing"].update(physics_dt_s=0.05), r"timing\.physics_dt_s: must not exceed"),
+        (lambda d: d["robots"][1].update(id=1), r"robots\[1\]\.id: duplicate robot id 1"),
+        (lambda d: d["robots"][2].update(start=[0, 0]), r"robots\[2\]\.start: expected a list of 3"),
+        (lambda d: d["robots"][3].update(color=[40, 90, 250]), r"robots\[3\]\.color: hue is only"),
+        (lambda d: d["robots"][2].update(color=[120, 120, 120]), r"robots\[2\]\.color: identity colours"),
+        (lambda d: d["formation"]["constraints"][0].update(target=9), r"constraints\[0\]\.target: unknown robot id 9"),
+        (lambda d: d["formation"].update(leader=7), r"formation\.leader: unknown robot id 7"),
+        (lambda d: d["formation"]["constraints"].pop(), r"2M-3 = 5 constraints, got 4"),
+        (lambda d: d["formation"]["constraints"][0].update(follower=1, target=2),
+         r"the leader \(robot 1\) must not follow"),
+        (lambda d: d["formation"]["constraints"][4].update(follower=2, target=4),
+         r"the first follower \(robot 4\) must follow the leader"),
+        (lambda d: d["formation"]["constraints"][2].update(distance_m=3.0), r"triangle inequality"),
+        (lambda d: d["formation"]["constraints"][1].update(distance_m=0.1), r"must exceed r_3 \+ r_1"),
+        (lambda d: d["goals"].update(first_follower=[5.0, 1.5]), r"goals: \|leader - first_follower\|"),
+        (lambda d: d["robots"][3].update(start=[0.866, 0.45, 0]), r"robots\[2\]\.start: robots 3 and 4 overlap"),
+        (lambda d: d.update(obstacles=[{"center": [0.0, 0.05], "radius_m": 0.2}]),
+         r"robots\[3\]\.start: robot 4 starts inside obstacle 0"),
+        (lambda d: d.update(obstacles=[{"center": [3, 3], "radius_m": 0.2, "height_m": 1}]),
+         r"obstacles\[0\]\.height_m: unknown key"),
+        (lambda d: d["camera"].update(hfov_deg=90), r"camera: give exactly one of"),
+        (lambda d: d["camera"].update(mount_height_m=0.2), r"marker_height_m: 0.16 m must exceed camera"),
+        (lambda d: d["camera"].update(distortion=[0, 0]), r"camera\.distortion: expected plumb_bob"),
+        (lambda d: d.update(kinematics="tank"), r"kinematics: must be one of"),
+    ],
+)
+def test_validation_errors(tmp_path: Path, mutate, match: str) -> None:
+    data = copy.deepcopy(base())
+    mutate(data)
+    expect_error(tmp_path, data, match)
+
+
+def test_cycle_is_rejected(tmp_path: Path) -> None:
+    data = base()
+    data["robots"].append({"id": 5, "start": [-0.866, 0.5, 0], "color": [230, 30, 230]})
+    # 3 follows 1 and 5, 5 follows 4 and 2, 4 follows 2 and 3: the cycle 3 -> 5 -> 4 -> 3.
+    data["formation"]["constraints"] = [
+        {"follower": 2, "target": 1, "distance_m": 1.0},
+        {"follower": 3, "target": 1, "distance_m": 1.0},
+        {"follower": 3, "target": 5, "distance_m": 1.0},
+        {"follower": 4, "target": 2, "distance_m": 1.0},
+        {"follower": 4, "target": 3, "distance_m": 1.0},
+        {"follower": 5, "target": 4, "distance_m": 1.0},
+        {"follower": 5, "target": 2, "distance_m": 1.0},
+    ]
+    expect_error(tmp_path, data, r"formation\.constraints: the constraints form a cycle among robots \[3, 4, 5\]")
+
+
+def test_file_problems(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match=r"no such file"):
+        load_scenario(tmp_path / "missing.yaml")
+    expect_error(tmp_path, "robots: [1, 2\n", r"line \d+: invalid YAML")
+    expect_error(tmp_path, "- just a list\n", r"expected a mapping, got list")
+
+
+def test_cli_bad_scenario_is_one_line_exit_2(tmp_path: Path) -> None:
+    data = base()
+    data["control"]["vbar_mps"] = -1
+    p = write(tmp_path, data)
+    r = subprocess.run([sys.executable, "-m", "swarm_formation.sim", "--config", str(p), "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "control.vbar_mps: must be > 0" in lines[0] and str(p) in lines[0]
+    assert "Traceback" not in r.stderr
