@@ -121,6 +121,12 @@ def test_first_follower_goal_outside_fov_turns_positive_perp():
     np.testing.assert_allclose(v, [0.0, 0.2])
 
 
+def test_first_follower_stops_at_goal_even_outside_fov():
+    # A goal 5 mm away at phi = -90 deg: inside eps_f, so no tangential push.
+    v = first_follower_velocity(np.array([1.0, 0.0]), np.array([0.0, -0.005]), ZERO, 1.0, P)
+    np.testing.assert_allclose(v, ZERO)
+
+
 def test_first_follower_adds_feed_forward():
     v = first_follower_velocity(np.array([1.0, 0.0]), np.array([0.5, 0.5]), np.array([0.1, 0.0]), 1.0, P)
     np.testing.assert_allclose(v, [0.1, 0.2])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from swarm_formation.core.control.controller import RobotController
 from swarm_formation.core.control.laws import (
     circle_intersection_target,
     collision_safety,
@@ -18,6 +19,7 @@ from swarm_formation.core.control.laws import (
 )
 
 __all__ = [
+    "RobotController",
     "circle_intersection_target",
     "collision_safety",
     "first_follower_velocity",

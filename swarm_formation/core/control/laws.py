@@ -85,6 +85,9 @@ def first_follower_velocity(p_leader_rel: np.ndarray, p_goal_rel: np.ndarray, v_
                             d21: float, params: ControlParams) -> np.ndarray:
     """Eqs. (3)-(4): the first follower's velocity (2,), m/s, saturated to vbar.
 
+    ``v22`` is ``+d_perp`` when ``|phi| > FOV``, else toward the goal's side of the
+    sight line to the leader; both scaled by ``sigma_f vbar ramp(||p_2f||; eps_f)``.
+
     Parameters
     ----------
     p_leader_rel : (2,) the leader relative to the first follower, m.
@@ -105,11 +108,12 @@ def first_follower_velocity(p_leader_rel: np.ndarray, p_goal_rel: np.ndarray, v_
     d_perp = perp(unit(p1))
     phi = math.atan2(p1[0] * p2f[1] - p1[1] * p2f[0], float(p1 @ p2f))  # angle p1 -> p2f
     phi = wrap_angle(phi)
-    if abs(phi) > params.fov_rad:
-        v22 = params.sigma_f * vbar * d_perp
-    else:
-        beta_f = ramp(float(np.linalg.norm(p2f)), params.eps_f)
-        v22 = params.sigma_f * vbar * beta_f * _sgn(float(p2f @ d_perp)) * d_perp
+    # The goal ramp multiplies both branches (the paper puts it in the second only):
+    # at the goal phi is the angle of a vanishing vector, and the first branch would
+    # push the follower off its goal at sigma_f vbar whenever that angle exceeds the FOV.
+    beta_f = ramp(float(np.linalg.norm(p2f)), params.eps_f)
+    side = 1.0 if abs(phi) > params.fov_rad else _sgn(float(p2f @ d_perp))
+    v22 = params.sigma_f * vbar * beta_f * side * d_perp
     v = beta * v21 + math.sqrt(max(0.0, 1.0 - beta**2)) * v22 + ff
     return saturate(v, vbar)
 

@@ -1,0 +1,308 @@
+"""One robot's formation controller: its own detections and odometry in, a velocity command out.
+
+The controller works in the robot's own odometry frame (origin and axes fixed at
+its start pose, see ``docs/CONTROL.md``): every detection is mapped there with
+the odometry pose, so relative positions ``p_j - p_i`` have non-rotating axes and
+their time derivatives are meaningful. No state is shared between robots.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from swarm_formation.core.control import laws
+from swarm_formation.core.detections import OBSTACLE, ROBOT, Detection
+from swarm_formation.core.geometry import rot2d
+from swarm_formation.core.scenario import KINEMATICS, ROLES, ControlParams, Scenario
+
+# A remembered obstacle averages at most this many sightings, so later (usually
+# closer, hence more precise) sightings keep a weight of at least 1/N.
+OBSTACLE_AVERAGE_CAP = 20
+# A safety-layer change of the command above this counts as 'safety' in the status (m/s).
+SAFETY_STATUS_THRESHOLD_MPS = 1e-6
+
+
+class DerivativeFilter:
+    """Finite-difference derivative of a (2,) signal over capture stamps, low-passed.
+
+    ``d <- (1 - a) d + a (x - x_prev) / (t - t_prev)`` with ``a`` in (0, 1]. The
+    first sample gives a zero derivative; a repeated or older stamp is ignored.
+    """
+
+    def __init__(self, weight: float) -> None:
+        if not 0.0 < weight <= 1.0:
+            raise ValueError(f"derivative_filter must be in (0, 1], got {weight}")
+        self.weight = weight
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the history: the next sample starts from a zero derivative."""
+        self._x: np.ndarray | None = None
+        self._t = 0.0
+        self.value = np.zeros(2)
+
+    def update(self, stamp_s: float, x: np.ndarray) -> np.ndarray:
+        """Add the sample ``x`` (2,) taken at ``stamp_s`` (s); return the derivative estimate (2,)."""
+        if self._x is None:
+            self._x, self._t = np.array(x, dtype=float), stamp_s
+            return self.value.copy()
+        dt = stamp_s - self._t
+        if dt <= 0.0:
+            return self.value.copy()
+        raw = (np.asarray(x, dtype=float) - self._x) / dt
+        self.value = (1.0 - self.weight) * self.value + self.weight * raw
+        self._x, self._t = np.array(x, dtype=float), stamp_s
+        return self.value.copy()
+
+
+@dataclass
+class _Obstacle:
+    """A remembered obstacle, odom frame."""
+
+    center: np.ndarray  # (2,) m
+    radius_m: float
+    sightings: int = 1
+
+
+@dataclass
+class _Track:
+    """The last odom-frame position of a robot and when it was seen."""
+
+    p_odom: np.ndarray  # (2,) m
+    stamp_s: float
+    radius_m: float
+    fresh: bool = field(default=True)  # seen in the current frame
+
+
+class RobotController:
+    """The controller of one robot: leader (2), first follower (3)-(4) or ordinary follower (5).
+
+    Parameters
+    ----------
+    robot_id : this robot's id (its own detections of itself, if any, are ignored).
+    role : 'leader', 'first_follower' or 'ordinary_follower'.
+    neighbours : ``[(id, d_m)]``, the robots followed and the distances to keep:
+        none for the leader, the leader for the first follower, two for an ordinary follower.
+    goal_odom : (2,) the final position in this robot's odometry frame (leader and
+        first follower), m; None for an ordinary follower.
+    params : the control parameters.
+    kinematics : 'single_integrator' (commands [vx, vy, 0]) or 'unicycle' ([v, 0, w]).
+    radius_m : this robot's radius, m (obstacle inflation and the safety layer).
+    """
+
+    def __init__(self, robot_id: int, role: str, neighbours: Sequence[tuple[int, float]],
+                 goal_odom: np.ndarray | Sequence[float] | None, params: ControlParams, kinematics: str,
+                 radius_m: float) -> None:
+        if role not in ROLES:
+            raise ValueError(f"robot {robot_id}: role must be one of {', '.join(ROLES)}, got {role!r}")
+        if kinematics not in KINEMATICS:
+            raise ValueError(f"robot {robot_id}: kinematics must be one of {', '.join(KINEMATICS)}, "
+                             f"got {kinematics!r}")
+        expected = {"leader": 0, "first_follower": 1, "ordinary_follower": 2}[role]
+        neighbours = [(int(j), float(d)) for j, d in neighbours]
+        if len(neighbours) != expected:
+            raise ValueError(f"robot {robot_id}: a {role} follows {expected} robot(s), got {len(neighbours)}")
+        for j, d in neighbours:
+            if j == robot_id or not d > 0:
+                raise ValueError(f"robot {robot_id}: bad neighbour ({j}, {d}): must be another robot, d > 0")
+        if role == "ordinary_follower":
+            if goal_odom is not None:
+                raise ValueError(f"robot {robot_id}: an ordinary follower has no goal, got {goal_odom}")
+            self.goal_odom = None
+        else:
+            goal = None if goal_odom is None else np.asarray(goal_odom, dtype=float)
+            if goal is None or goal.shape != (2,) or not np.all(np.isfinite(goal)):
+                raise ValueError(f"robot {robot_id}: a {role} needs a finite (2,) goal_odom, got {goal_odom}")
+            self.goal_odom = goal
+        if not radius_m > 0:
+            raise ValueError(f"robot {robot_id}: radius_m must be > 0, got {radius_m}")
+        if not params.neighbour_timeout_s >= 0:
+            raise ValueError(f"neighbour_timeout_s must be >= 0, got {params.neighbour_timeout_s}")
+        self.robot_id = robot_id
+        self.role = role
+        self.neighbours = neighbours
+        self.params = params
+        self.kinematics = kinematics
+        self.radius_m = float(radius_m)
+        self._derivative = DerivativeFilter(params.derivative_filter)
+        self.reset()
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, robot_id: int) -> RobotController:
+        """The controller of ``robot_id`` as the scenario describes it (goal in its start frame)."""
+        f = scenario.formation
+        return cls(robot_id=robot_id, role=f.role(robot_id), neighbours=f.neighbours(robot_id),
+                   goal_odom=scenario.goal_in_start_frame(robot_id), params=scenario.control,
+                   kinematics=scenario.kinematics, radius_m=scenario.robot(robot_id).radius_m)
+
+    def reset(self) -> None:
+        """Forget everything seen: tracks, obstacle memory, derivative filter, last command."""
+        self._tracks: dict[int, _Track] = {}
+        self._obstacles: list[_Obstacle] = []
+        self._derivative.reset()
+        self.last_desired_velocity_odom = np.zeros(2)
+        self.last_target_odom: np.ndarray | None = None  # the (virtual) target or p_id, odom frame
+        self.status = "idle"
+
+    # ------------------------------------------------------------------ observability
+
+    @property
+    def estimates(self) -> dict[int, np.ndarray]:
+        """Robot id -> last odom-frame position (2,) of every robot seen."""
+        return {j: t.p_odom.copy() for j, t in self._tracks.items()}
+
+    @property
+    def obstacles_odom(self) -> list[tuple[np.ndarray, float]]:
+        """The remembered obstacles: ``(centre (2,) odom frame, radius m)``."""
+        return [(o.center.copy(), o.radius_m) for o in self._obstacles]
+
+    # ------------------------------------------------------------------ the step
+
+    def update(self, stamp_s: float, odom_pose: np.ndarray | Sequence[float],
+               detections: Sequence[Detection]) -> np.ndarray:
+        """One camera frame: the command (3,) ``[vx_body m/s, vy_body m/s, wz rad/s]``.
+
+        ``stamp_s`` is the frame's capture time (s); ``odom_pose`` (3,) ``[x, y, theta]``
+        the robot's pose in its own odometry frame at that time; ``detections`` what
+        its camera saw in that frame (body frame).
+        """
+        pose = np.asarray(odom_pose, dtype=float)
+        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"robot {self.robot_id}: odom_pose must be a finite (3,) [x, y, theta], got {odom_pose}")
+        if not math.isfinite(stamp_s):
+            raise ValueError(f"robot {self.robot_id}: stamp_s must be finite, got {stamp_s}")
+        own, theta = pose[:2], float(pose[2])
+        self._ingest(stamp_s, own, rot2d(theta), detections)
+
+        neighbour_rel = self._neighbour_positions(stamp_s, own)
+        if neighbour_rel is None:
+            # Without a neighbour the laws have nothing to keep: hold still, and let the
+            # derivative restart from the next sightings rather than span the gap.
+            self._derivative.reset()
+            self.status = "neighbour_lost"
+            self.last_desired_velocity_odom = np.zeros(2)
+            self.last_target_odom = None
+            return np.zeros(3)
+
+        if self.role == "ordinary_follower":
+            v = self._ordinary_follower(stamp_s, own, neighbour_rel)
+        else:
+            v = self._goal_seeker(stamp_s, own, neighbour_rel)
+
+        safe = laws.collision_safety(v, self._safety_objects(own), self.params.safety_distance_m)
+        if np.linalg.norm(safe - v) > SAFETY_STATUS_THRESHOLD_MPS:
+            self.status = "safety"
+        v = laws.saturate(safe, self.params.vbar_mps)
+        self.last_desired_velocity_odom = v
+        return self._command(v, theta)
+
+    # ------------------------------------------------------------------ perception bookkeeping
+
+    def _ingest(self, stamp_s: float, own: np.ndarray, R: np.ndarray, detections: Sequence[Detection]) -> None:  # noqa: N803
+        for track in self._tracks.values():
+            track.fresh = False
+        for det in detections:
+            p_odom = own + R @ np.asarray(det.p_body, dtype=float)
+            if det.kind == ROBOT:
+                if det.robot_id != self.robot_id:
+                    self._tracks[det.robot_id] = _Track(p_odom, stamp_s, float(det.radius_m))
+            elif det.kind == OBSTACLE:
+                self._remember_obstacle(p_odom, float(det.radius_m))
+
+    def _remember_obstacle(self, center: np.ndarray, radius_m: float) -> None:
+        # The same obstacle seen again: one centre lies inside the other disk. Distinct
+        # obstacles that merely overlap stay apart.
+        for o in self._obstacles:
+            if np.linalg.norm(o.center - center) < max(o.radius_m, radius_m):
+                n = min(o.sightings, OBSTACLE_AVERAGE_CAP - 1)
+                o.center = (n * o.center + center) / (n + 1)
+                o.radius_m = (n * o.radius_m + radius_m) / (n + 1)
+                o.sightings += 1
+                return
+        self._obstacles.append(_Obstacle(center.copy(), radius_m))
+
+    def _neighbour_positions(self, stamp_s: float, own: np.ndarray) -> list[tuple[np.ndarray, bool]] | None:
+        """``[(p_j - p_i (2,), seen this frame)]`` for the neighbours, or None if one is lost."""
+        out = []
+        for j, _ in self.neighbours:
+            track = self._tracks.get(j)
+            if track is None or stamp_s - track.stamp_s > self.params.neighbour_timeout_s:
+                return None
+            out.append((track.p_odom - own, track.fresh))
+        return out
+
+    def _avoidance_disks(self, own: np.ndarray, target_rel: np.ndarray) -> list[tuple[np.ndarray, float]]:
+        """Remembered obstacles relative to the robot, inflated by margin + own radius.
+
+        A disk that contains the target is left out: its line of sight would stay
+        blocked forever; the safety layer still keeps the robot off the real obstacle.
+        """
+        grow = self.params.obstacle_margin_m + self.radius_m
+        disks = []
+        for o in self._obstacles:
+            c = o.center - own
+            if np.linalg.norm(target_rel - c) > o.radius_m + grow:
+                disks.append((c, o.radius_m + grow))
+        return disks
+
+    def _safety_objects(self, own: np.ndarray) -> list[tuple[np.ndarray, float]]:
+        # Robots move: only this frame's sightings. Obstacles are static: the whole memory,
+        # so one beside or behind the camera still counts.
+        objects = [(t.p_odom - own, t.radius_m + self.radius_m) for t in self._tracks.values() if t.fresh]
+        objects += [(o.center - own, o.radius_m + self.radius_m) for o in self._obstacles]
+        return objects
+
+    # ------------------------------------------------------------------ the laws
+
+    def _goal_seeker(self, stamp_s: float, own: np.ndarray, neighbour_rel: list[tuple[np.ndarray, bool]]
+                     ) -> np.ndarray:
+        """Leader (2) or first follower (3)-(4), with line-of-sight avoidance (6)."""
+        p = self.params
+        goal_rel = self.goal_odom - own
+        target, blocked = laws.los_virtual_target(goal_rel, self._avoidance_disks(own, goal_rel))
+        self.last_target_odom = own + target
+        if self.role == "leader":
+            v = laws.leader_velocity(target, p)
+            done = np.linalg.norm(goal_rel) < 2.0 * p.eps_f
+        else:
+            (p1, fresh), = neighbour_rel
+            # v_1^(2): the derivative of the leader's odom position, from fresh sightings
+            # only; a held (dead-reckoned) leader is still, so nothing is fed forward.
+            ff = self._derivative.update(stamp_s, own + p1) if fresh else np.zeros(2)
+            d21 = self.neighbours[0][1]
+            v = laws.first_follower_velocity(p1, target, ff, d21, p)
+            done = (np.linalg.norm(goal_rel) < 2.0 * p.eps_f
+                    and abs(float(p1 @ p1) - d21**2) < 2.0 * p.eps_k)
+        self.status = "avoiding" if blocked else ("at_goal" if done else "moving")
+        return v
+
+    def _ordinary_follower(self, stamp_s: float, own: np.ndarray, neighbour_rel: list[tuple[np.ndarray, bool]]
+                           ) -> np.ndarray:
+        """Ordinary follower (5): toward the nearer intersection of its two circles."""
+        (pj, fresh_j), (pk, fresh_k) = neighbour_rel
+        (_, d_ij), (_, d_ik) = self.neighbours
+        p_id, exact = laws.circle_intersection_target(pj, pk, d_ij, d_ik)
+        # p_id' is the derivative of the desired point's odom position p_i + p_id; updated
+        # only when both neighbours are seen now, so a held neighbour does not make a jump.
+        p_id_dot = self._derivative.update(stamp_s, own + p_id) if fresh_j and fresh_k else np.zeros(2)
+        self.last_target_odom = own + p_id
+        v = laws.ordinary_follower_velocity(p_id, p_id_dot, self.params)
+        if not exact:
+            self.status = "no_intersection"
+        elif np.linalg.norm(p_id) < 2.0 * self.params.eps_k:
+            self.status = "in_formation"
+        else:
+            self.status = "moving"
+        return v
+
+    def _command(self, v_odom: np.ndarray, theta: float) -> np.ndarray:
+        """Odom-frame velocity (2,) -> body command (3,) for this robot's kinematics."""
+        if self.kinematics == "unicycle":
+            lin, ang = laws.unicycle_tracking(v_odom, theta, self.params.alpha, self.params.max_angular_speed_rps)
+            return np.array([lin, 0.0, ang])
+        v_body = rot2d(-theta) @ v_odom
+        return np.array([v_body[0], v_body[1], 0.0])
