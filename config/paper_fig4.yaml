@@ -23,7 +23,7 @@ camera:
   pixel_size_um: [7.2, 5.6]
   distortion: [0.0, 0.0, 0.0, 0.0, 0.0]
   mount_height_m: 0.08
-  pan: fixed
+  pan: tracking
   noise_std: 0.0
   range_tolerance: 0.02
 control:

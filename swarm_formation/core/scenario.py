@@ -21,7 +21,7 @@ from swarm_formation.core.errors import ScenarioError
 
 KINEMATICS = ("single_integrator", "unicycle")
 SENSING_MODES = ("camera", "ideal")
-PAN_MODES = ("fixed", "stabilized")
+PAN_MODES = ("fixed", "stabilized", "tracking")
 ROLES = ("leader", "first_follower", "ordinary_follower")
 
 # Colour identities must stay apart in hue for the estimator to tell them apart.
@@ -48,7 +48,7 @@ class CameraSpec:
     cy_px: float
     distortion: tuple[float, float, float, float, float]  # k1, k2, p1, p2, k3
     mount_height_m: float
-    pan: str  # 'fixed': yaw fixed on the body; 'stabilized': yaw fixed in the odom frame
+    pan: str  # 'fixed': on the body; 'stabilized': fixed in the odom frame; 'tracking': the controller pans it
     noise_std: float  # additive Gaussian pixel noise, intensity levels (0..255)
     range_tolerance: float  # sigma_Delta of eq. (11)-(12): tolerated one-pixel error / distance
 

@@ -8,7 +8,8 @@ It runs exactly the lock-step loop the ROS system runs (``nodes/world.py``):
             image  = world.render(i)             # camera driver
             dets   = estimator_i.estimate(image) # depth_estimator node
             cmd    = controller_i.update(t_k, world.odom(i), dets)   # controller node
-            world.command(i, cmd, t_k)           # applied at t_k + delay
+            pan    = pan_for_controller(...)     # controller node, camera pan 'tracking'
+            world.command(i, cmd, t_k, pan)      # applied at t_k + delay
 
 so for the same scenario and seed both give the same trajectories.
 """
@@ -21,6 +22,7 @@ from typing import Callable
 
 import numpy as np
 
+from swarm_formation.core.control.pan import pan_for_controller
 from swarm_formation.core.metrics import GoalMonitor, TrajectoryLog, summarize
 from swarm_formation.core.scenario import Scenario
 from swarm_formation.core.world import World
@@ -72,6 +74,8 @@ def simulate(sc: Scenario, *, sensing: str | None = None, progress: ProgressFn |
     ranges = RangeLog()
     status: dict[int, list[str]] = {rid: [] for rid in sc.robot_ids}
     monitor = GoalMonitor(sc)
+    tracking = sc.camera.pan == "tracking"
+    hfov = sc.camera.hfov_rad
     n_frames = int(np.floor(sc.timing.duration_s * sc.timing.frame_rate_hz + 1e-9)) + 1
     wall0 = time.perf_counter()
     next_progress = 0.0
@@ -92,9 +96,11 @@ def simulate(sc: Scenario, *, sensing: str | None = None, progress: ProgressFn |
                 dets = world.ideal_detections(rid, t_k)
             _log_ranges(ranges, world, rid, dets, t_k)
             ctrl = controllers[rid]
-            cmd = ctrl.update(t_k, world.odom(rid), dets)
+            odom = world.odom(rid)
+            cmd = ctrl.update(t_k, odom, dets)
             status[rid].append(ctrl.status)
-            world.command(rid, cmd, t_k)
+            pan = pan_for_controller(ctrl, odom, world.camera_yaw_body(rid), hfov) if tracking else None
+            world.command(rid, cmd, t_k, pan)
         if progress is not None and t_k >= next_progress:
             progress(t_k, world)
             next_progress += progress_every_s

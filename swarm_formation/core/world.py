@@ -39,6 +39,7 @@ class CollisionEvent:
 class _Pending:
     due_s: float
     cmd: np.ndarray = field(repr=False)
+    camera_yaw_body: float | None = None  # pan servo set-point (pan 'tracking' only)
 
 
 def integrate_pose(pose: np.ndarray, cmd_body: np.ndarray, dt: float, kinematics: str) -> np.ndarray:
@@ -75,6 +76,8 @@ class World:
         self.poses = self.starts.copy()
         self.radii = np.array([r.radius_m for r in scenario.robots])
         self.applied = np.zeros((len(self.ids), 3))
+        # Camera yaw relative to the body: the mount yaw, moved by the pan servo in 'tracking' mode.
+        self.pan = np.array([r.camera_yaw_rad for r in scenario.robots], dtype=float)
         self.pending: list[list[_Pending]] = [[] for _ in self.ids]
         self.t_s = 0.0
         self.rng = np.random.default_rng(scenario.seed)
@@ -97,14 +100,21 @@ class World:
         """When a command computed from a frame captured at ``stamp_s`` takes effect."""
         return stamp_s + self.scenario.timing.delay_s
 
-    def command(self, robot_id: int, cmd_body: np.ndarray, stamp_s: float) -> None:
-        """Queue a body-frame command [vx, vy, wz] computed from the frame captured at ``stamp_s``."""
+    def command(self, robot_id: int, cmd_body: np.ndarray, stamp_s: float,
+                camera_yaw_body: float | None = None) -> None:
+        """Queue a body-frame command [vx, vy, wz] computed from the frame captured at ``stamp_s``.
+
+        With camera pan 'tracking', ``camera_yaw_body`` is the pan servo's new set-point
+        (rad, relative to the body); it takes effect with the command.
+        """
         cmd = np.asarray(cmd_body, dtype=float).reshape(3)
         if not np.all(np.isfinite(cmd)):
             raise ValueError(f"robot {robot_id}: command must be finite, got {cmd}")
+        if camera_yaw_body is not None and not math.isfinite(camera_yaw_body):
+            raise ValueError(f"robot {robot_id}: camera yaw must be finite, got {camera_yaw_body}")
         due = max(self.command_due_time(stamp_s), self.t_s)
         queue = self.pending[self.index[robot_id]]
-        queue.append(_Pending(due, cmd))
+        queue.append(_Pending(due, cmd, camera_yaw_body))
         queue.sort(key=lambda p: p.due_s)
 
     def advance(self, t_target_s: float) -> None:
@@ -131,7 +141,10 @@ class World:
     def _apply_due(self) -> None:
         for n, queue in enumerate(self.pending):
             while queue and queue[0].due_s <= self.t_s + 1e-12:
-                self.applied[n] = queue.pop(0).cmd
+                item = queue.pop(0)
+                self.applied[n] = item.cmd
+                if item.camera_yaw_body is not None and self.scenario.camera.pan == "tracking":
+                    self.pan[n] = float(wrap_angle(item.camera_yaw_body))
 
     # ------------------------------------------------------------------ safety metrics
 
@@ -171,11 +184,15 @@ class World:
         return relative_pose(self.starts[n], self.poses[n])
 
     def camera_yaw_body(self, robot_id: int) -> float:
-        """The camera's yaw relative to the body: fixed mount, or stabilised in the odom frame."""
-        mount = self.scenario.robot(robot_id).camera_yaw_rad
+        """The camera's yaw relative to the body (what the pan encoder reads).
+
+        'fixed': the mount yaw; 'stabilized': the mount yaw held in the odom frame;
+        'tracking': wherever the robot's own controller last pointed the pan servo.
+        """
+        n = self.index[robot_id]
         if self.scenario.camera.pan == "stabilized":
-            return float(wrap_angle(mount - self.odom(robot_id)[2]))
-        return mount
+            return float(wrap_angle(self.pan[n] - self.odom(robot_id)[2]))
+        return float(self.pan[n])
 
     def camera_yaw_world(self, robot_id: int) -> float:
         """The camera's yaw in the world frame."""
