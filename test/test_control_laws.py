@@ -10,6 +10,7 @@ import pytest
 from swarm_formation.core.control.laws import (
     circle_intersection_target,
     collision_safety,
+    collision_speed_factor,
     first_follower_velocity,
     leader_velocity,
     los_virtual_target,
@@ -119,6 +120,12 @@ def test_first_follower_goal_outside_fov_turns_positive_perp():
     # phi ~ -174 deg: |phi| > FOV, so +d_perp whatever side the goal is on.
     v = first_follower_velocity(np.array([1.0, 0.0]), np.array([-1.0, -0.1]), ZERO, 1.0, P)
     np.testing.assert_allclose(v, [0.0, 0.2])
+
+
+def test_first_follower_without_fov_branch_always_takes_goal_side():
+    # Same geometry as above: the goal is below the sight line, so -d_perp.
+    v = first_follower_velocity(np.array([1.0, 0.0]), np.array([-1.0, -0.1]), ZERO, 1.0, P, fov_branch=False)
+    np.testing.assert_allclose(v, [0.0, -0.2])
 
 
 def test_first_follower_stops_at_goal_even_outside_fov():
@@ -264,6 +271,18 @@ def test_virtual_target_tie_and_several_obstacles():
     np.testing.assert_allclose(target, [0.0, 1.0])
 
 
+def test_virtual_target_keeps_a_given_side():
+    goal = np.array([4.0, 0.0])
+    target, blocked = los_virtual_target(goal, [(np.array([2.0, 0.2]), 0.5)], side=1.0)
+    np.testing.assert_allclose(target, [0.0, 1.0])
+    assert blocked
+    target, blocked = los_virtual_target(goal, [(np.array([2.0, 2.0]), 0.5)], side=1.0)
+    np.testing.assert_allclose(target, goal)
+    assert not blocked
+    with pytest.raises(ValueError, match="side must be"):
+        los_virtual_target(goal, [], side=0.5)
+
+
 # --------------------------------------------------------------------------- unicycle (7)
 
 
@@ -337,3 +356,12 @@ def test_safety_never_adds_speed():
         v = rng.normal(size=2)
         others = [(rng.normal(size=2) * 0.2, 0.1) for _ in range(3)]
         assert np.linalg.norm(collision_safety(v, others, 0.05)) <= np.linalg.norm(v) + 1e-12
+
+
+def test_speed_factor_for_a_heading():
+    ahead = [(np.array([0.155, 0.0]), 0.13)]  # gap 0.025 of 0.05: k = 0.5
+    assert collision_speed_factor(0.0, ahead, 0.05) == pytest.approx(0.5)
+    assert collision_speed_factor(math.pi / 2, ahead, 0.05) == 1.0  # tangential
+    assert collision_speed_factor(math.pi, ahead, 0.05) == 1.0  # away
+    contact = ahead + [(np.array([0.0, 0.13]), 0.13)]
+    assert collision_speed_factor(math.pi / 4, contact, 0.05) == 0.0

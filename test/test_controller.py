@@ -89,6 +89,20 @@ def test_leader_side_steps_an_obstacle_and_reaches_goal():
     assert len(ctl.obstacles_odom) == 1
 
 
+def test_leader_is_not_trapped_between_overlapping_inflated_obstacles():
+    # Inflated by 0.6 m + radius, these disks overlap into one wall across the sight line;
+    # eq. (6) alone flips side every few frames when the blocking set changes.
+    start = np.array([1.732, 0.0, 0.0])
+    goal = np.array([5.732, 1.5])
+    obstacles = [(np.array([3.0, 0.45]), 0.15), (np.array([3.6, 1.35]), 0.12), (np.array([4.1, 0.05]), 0.15)]
+    ctl = controller("leader", [], start, goal, obstacle_margin_m=0.6)
+    pose = start.copy()
+    for n in range(1500):
+        seen = detect(pose, {}, obstacles, n * DT)
+        pose = step(pose, ctl.update(n * DT, relative_pose(start, pose), seen))
+    assert np.linalg.norm(pose[:2] - goal) < 0.01 + 1e-3
+
+
 # --------------------------------------------------------------------------- first follower
 
 
@@ -198,6 +212,14 @@ def test_unicycle_commands_have_no_lateral_speed_and_reach_goal():
         assert abs(cmd[2]) <= 4.0
         pose = step(pose, cmd)
     assert np.linalg.norm(pose[:2] - goal) < 0.02
+
+
+def test_unicycle_slows_down_when_heading_at_a_robot():
+    start = np.zeros(3)
+    ctl = controller("leader", [], start, [2.0, 0.0], kinematics="unicycle")
+    cmd = ctl.update(0.0, start, detect(start, {5: np.array([2 * RADIUS + 0.01, 0.0])}))
+    np.testing.assert_allclose(cmd, [0.2 * 0.125 * 0.2, 0.0, 0.0])  # both layers: 20 % of 20 %
+    assert ctl.status == "safety"
 
 
 # --------------------------------------------------------------------------- construction

@@ -6,6 +6,7 @@ from swarm_formation.core.control.controller import RobotController
 from swarm_formation.core.control.laws import (
     circle_intersection_target,
     collision_safety,
+    collision_speed_factor,
     first_follower_velocity,
     leader_velocity,
     los_virtual_target,
@@ -22,6 +23,7 @@ __all__ = [
     "RobotController",
     "circle_intersection_target",
     "collision_safety",
+    "collision_speed_factor",
     "first_follower_velocity",
     "leader_velocity",
     "los_virtual_target",

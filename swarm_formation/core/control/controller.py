@@ -92,11 +92,14 @@ class RobotController:
     params : the control parameters.
     kinematics : 'single_integrator' (commands [vx, vy, 0]) or 'unicycle' ([v, 0, w]).
     radius_m : this robot's radius, m (obstacle inflation and the safety layer).
+    ff_fov_branch : first follower only: use the paper's ``|phi| > FOV`` branch of eq. (4).
+        Off by default: it stalls the follower short of a goal on the leader's circle
+        that lies on the ``-d_perp`` side (``docs/CONTROL.md``).
     """
 
     def __init__(self, robot_id: int, role: str, neighbours: Sequence[tuple[int, float]],
                  goal_odom: np.ndarray | Sequence[float] | None, params: ControlParams, kinematics: str,
-                 radius_m: float) -> None:
+                 radius_m: float, ff_fov_branch: bool = False) -> None:
         if role not in ROLES:
             raise ValueError(f"robot {robot_id}: role must be one of {', '.join(ROLES)}, got {role!r}")
         if kinematics not in KINEMATICS:
@@ -128,6 +131,7 @@ class RobotController:
         self.params = params
         self.kinematics = kinematics
         self.radius_m = float(radius_m)
+        self.ff_fov_branch = bool(ff_fov_branch)
         self._derivative = DerivativeFilter(params.derivative_filter)
         self.reset()
 
@@ -144,6 +148,7 @@ class RobotController:
         self._tracks: dict[int, _Track] = {}
         self._obstacles: list[_Obstacle] = []
         self._derivative.reset()
+        self._avoid_side: float | None = None  # +1 / -1 while the line of sight is blocked
         self.last_desired_velocity_odom = np.zeros(2)
         self.last_target_odom: np.ndarray | None = None  # the (virtual) target or p_id, odom frame
         self.status = "idle"
@@ -193,12 +198,13 @@ class RobotController:
         else:
             v = self._goal_seeker(stamp_s, own, neighbour_rel)
 
-        safe = laws.collision_safety(v, self._safety_objects(own), self.params.safety_distance_m)
+        objects = self._safety_objects(own)
+        safe = laws.collision_safety(v, objects, self.params.safety_distance_m)
         if np.linalg.norm(safe - v) > SAFETY_STATUS_THRESHOLD_MPS:
             self.status = "safety"
         v = laws.saturate(safe, self.params.vbar_mps)
         self.last_desired_velocity_odom = v
-        return self._command(v, theta)
+        return self._command(v, theta, objects)
 
     # ------------------------------------------------------------------ perception bookkeeping
 
@@ -263,7 +269,14 @@ class RobotController:
         """Leader (2) or first follower (3)-(4), with line-of-sight avoidance (6)."""
         p = self.params
         goal_rel = self.goal_odom - own
-        target, blocked = laws.los_virtual_target(goal_rel, self._avoidance_disks(own, goal_rel))
+        target, blocked = laws.los_virtual_target(goal_rel, self._avoidance_disks(own, goal_rel), self._avoid_side)
+        # Keep the side chosen when the sight line got blocked until it is clear again:
+        # eq. (6) alone re-decides every frame and can chatter in place between two
+        # blocking sets that pull to opposite sides (inflated obstacles that overlap).
+        if not blocked:
+            self._avoid_side = None
+        elif self._avoid_side is None:
+            self._avoid_side = 1.0 if float(target @ laws.perp(laws.unit(goal_rel))) >= 0 else -1.0
         self.last_target_odom = own + target
         if self.role == "leader":
             v = laws.leader_velocity(target, p)
@@ -274,7 +287,7 @@ class RobotController:
             # only; a held (dead-reckoned) leader is still, so nothing is fed forward.
             ff = self._derivative.update(stamp_s, own + p1) if fresh else np.zeros(2)
             d21 = self.neighbours[0][1]
-            v = laws.first_follower_velocity(p1, target, ff, d21, p)
+            v = laws.first_follower_velocity(p1, target, ff, d21, p, fov_branch=self.ff_fov_branch)
             done = (np.linalg.norm(goal_rel) < 2.0 * p.eps_f
                     and abs(float(p1 @ p1) - d21**2) < 2.0 * p.eps_k)
         self.status = "avoiding" if blocked else ("at_goal" if done else "moving")
@@ -299,10 +312,14 @@ class RobotController:
             self.status = "moving"
         return v
 
-    def _command(self, v_odom: np.ndarray, theta: float) -> np.ndarray:
+    def _command(self, v_odom: np.ndarray, theta: float, objects: list[tuple[np.ndarray, float]]) -> np.ndarray:
         """Odom-frame velocity (2,) -> body command (3,) for this robot's kinematics."""
         if self.kinematics == "unicycle":
             lin, ang = laws.unicycle_tracking(v_odom, theta, self.params.alpha, self.params.max_angular_speed_rps)
-            return np.array([lin, 0.0, ang])
+            # The unicycle moves along its heading, not along v_odom: check that motion too.
+            factor = laws.collision_speed_factor(theta, objects, self.params.safety_distance_m)
+            if lin > 0 and factor < 1.0:
+                self.status = "safety"
+            return np.array([lin * factor, 0.0, ang])
         v_body = rot2d(-theta) @ v_odom
         return np.array([v_body[0], v_body[1], 0.0])

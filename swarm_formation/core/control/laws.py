@@ -82,11 +82,14 @@ def leader_velocity(p_goal_rel: np.ndarray, params: ControlParams) -> np.ndarray
 
 
 def first_follower_velocity(p_leader_rel: np.ndarray, p_goal_rel: np.ndarray, v_leader_ff: np.ndarray,
-                            d21: float, params: ControlParams) -> np.ndarray:
+                            d21: float, params: ControlParams, fov_branch: bool = True) -> np.ndarray:
     """Eqs. (3)-(4): the first follower's velocity (2,), m/s, saturated to vbar.
 
-    ``v22`` is ``+d_perp`` when ``|phi| > FOV``, else toward the goal's side of the
-    sight line to the leader; both scaled by ``sigma_f vbar ramp(||p_2f||; eps_f)``.
+    ``v22`` is ``+d_perp`` when ``fov_branch`` and ``|phi| > FOV``, else toward the
+    goal's side of the sight line to the leader; both scaled by
+    ``sigma_f vbar ramp(||p_2f||; eps_f)``. With ``fov_branch`` False the goal's side
+    is always used (see ``docs/CONTROL.md``: the printed branch stalls a follower
+    whose goal on the leader's circle lies on the ``-d_perp`` side).
 
     Parameters
     ----------
@@ -94,6 +97,7 @@ def first_follower_velocity(p_leader_rel: np.ndarray, p_goal_rel: np.ndarray, v_
     p_goal_rel : (2,) the (possibly virtual) target relative to the first follower, m.
     v_leader_ff : (2,) the estimate of the leader's velocity fed forward, m/s.
     d21 : the distance to keep to the leader, m.
+    fov_branch : apply the paper's ``|phi| > FOV`` branch (True) or not.
     """
     p1 = _vec2(p_leader_rel, "p_leader_rel")
     p2f = _vec2(p_goal_rel, "p_goal_rel")
@@ -112,7 +116,7 @@ def first_follower_velocity(p_leader_rel: np.ndarray, p_goal_rel: np.ndarray, v_
     # at the goal phi is the angle of a vanishing vector, and the first branch would
     # push the follower off its goal at sigma_f vbar whenever that angle exceeds the FOV.
     beta_f = ramp(float(np.linalg.norm(p2f)), params.eps_f)
-    side = 1.0 if abs(phi) > params.fov_rad else _sgn(float(p2f @ d_perp))
+    side = 1.0 if fov_branch and abs(phi) > params.fov_rad else _sgn(float(p2f @ d_perp))
     v22 = params.sigma_f * vbar * beta_f * side * d_perp
     v = beta * v21 + math.sqrt(max(0.0, 1.0 - beta**2)) * v22 + ff
     return saturate(v, vbar)
@@ -194,8 +198,8 @@ def segment_intersects_disk(a: np.ndarray, b: np.ndarray, c: np.ndarray, R: floa
     return float(np.linalg.norm(a + t * ab - c)) <= R
 
 
-def los_virtual_target(p_goal_rel: np.ndarray, obstacles: Sequence[tuple[np.ndarray, float]]
-                       ) -> tuple[np.ndarray, bool]:
+def los_virtual_target(p_goal_rel: np.ndarray, obstacles: Sequence[tuple[np.ndarray, float]],
+                       side: float | None = None) -> tuple[np.ndarray, bool]:
     """Eq. (6), line-of-sight avoidance: the (virtual) target (2,) and whether the sight line is blocked.
 
     ``obstacles`` holds ``(c_rel (2,), R)`` disks relative to the agent (already
@@ -203,15 +207,22 @@ def los_virtual_target(p_goal_rel: np.ndarray, obstacles: Sequence[tuple[np.ndar
     to its target. Empty: the target itself. Otherwise the unit vector
     ``sgn(xi . d) d`` with ``d = perp(u(p_goal))`` and ``xi = u(sum u(-c))``: a step
     perpendicular to the sight line, away from the blocking disks (a tie picks +d).
+    ``side`` (+1 or -1), when given, replaces ``sgn(xi . d)``: a caller that keeps
+    the side it chose for a whole blocked episode cannot be trapped between two
+    blocking sets that pull to opposite sides.
     """
     goal = _vec2(p_goal_rel, "p_goal_rel")
+    if side is not None and side not in (-1.0, 1.0):
+        raise ValueError(f"los_virtual_target: side must be +1, -1 or None, got {side}")
     origin = np.zeros(2)
     blocking = [_vec2(c, "obstacle centre") for c, R in obstacles if segment_intersects_disk(origin, goal, c, R)]
     if not blocking:
         return goal.copy(), False
-    xi = unit(np.sum([unit(-c) for c in blocking], axis=0))
     d = perp(unit(goal))
-    return _sgn(float(xi @ d)) * d, True
+    if side is None:
+        xi = unit(np.sum([unit(-c) for c in blocking], axis=0))
+        side = _sgn(float(xi @ d))
+    return side * d, True
 
 
 # --------------------------------------------------------------------------- Section V
@@ -238,6 +249,24 @@ def unicycle_tracking(v_des: np.ndarray, theta: float, alpha: float, max_w: floa
     return speed * max(0.0, math.cos(err)), w
 
 
+def _near_objects(others: Sequence[tuple[np.ndarray, float]], safety_distance: float
+                  ) -> list[tuple[np.ndarray, float]]:
+    """``(unit vector toward the object, k)`` for the objects closer than ``safety_distance``.
+
+    ``k = 1 - gap / safety_distance`` grows from 0 at the safety distance to 1 at
+    contact (and stays 1 for an overlap).
+    """
+    if safety_distance < 0:
+        raise ValueError(f"collision safety: safety_distance must be >= 0, got {safety_distance}")
+    near = []
+    for p, radius_sum in others:
+        n = unit(_vec2(p, "object position"))
+        gap = float(np.linalg.norm(p)) - radius_sum
+        if gap < safety_distance and np.any(n):
+            near.append((n, 1.0 if gap <= 0 else 1.0 - gap / safety_distance))
+    return near
+
+
 def collision_safety(v: np.ndarray, others: Sequence[tuple[np.ndarray, float]], safety_distance: float,
                      passes: int = 8) -> np.ndarray:
     """Section V-D, a low-level collision layer: ``v`` (2,) with approach components removed.
@@ -253,15 +282,7 @@ def collision_safety(v: np.ndarray, others: Sequence[tuple[np.ndarray, float]], 
     constraint can break another (objects on opposite sides).
     """
     v0 = _vec2(v, "v")
-    if safety_distance < 0:
-        raise ValueError(f"collision_safety: safety_distance must be >= 0, got {safety_distance}")
-    limits = []  # (unit vector toward the object, largest allowed speed along it)
-    for p, radius_sum in others:
-        n = unit(_vec2(p, "object position"))
-        gap = float(np.linalg.norm(p)) - radius_sum
-        if gap < safety_distance and np.any(n):
-            k = 1.0 if gap <= 0 else 1.0 - gap / safety_distance
-            limits.append((n, (1.0 - k) * max(0.0, float(v0 @ n))))
+    limits = [(n, (1.0 - k) * max(0.0, float(v0 @ n))) for n, k in _near_objects(others, safety_distance)]
     out = v0.copy()
     for _ in range(passes):
         changed = False
@@ -273,3 +294,20 @@ def collision_safety(v: np.ndarray, others: Sequence[tuple[np.ndarray, float]], 
         if not changed:
             break
     return out
+
+
+def collision_speed_factor(heading: float, others: Sequence[tuple[np.ndarray, float]],
+                           safety_distance: float) -> float:
+    """The same layer for a robot that can only move along its heading (rad): a factor in [0, 1].
+
+    A unicycle does not move along the velocity it was asked for but along its
+    heading, so the forward speed itself is scaled: by ``min(1 - k)`` over the near
+    objects the heading approaches, the same bound :func:`collision_safety` puts on
+    the approach speed.
+    """
+    h = np.array([math.cos(heading), math.sin(heading)])
+    factor = 1.0
+    for n, k in _near_objects(others, safety_distance):
+        if float(h @ n) > TINY:
+            factor = min(factor, 1.0 - k)
+    return factor
