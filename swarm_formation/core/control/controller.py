@@ -9,7 +9,7 @@ their time derivatives are meaningful. No state is shared between robots.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -75,7 +75,7 @@ class _Track:
     p_odom: np.ndarray  # (2,) m
     stamp_s: float
     radius_m: float
-    fresh: bool = field(default=True)  # seen in the current frame
+    fresh: bool = True  # seen in the current frame
 
 
 class RobotController:
