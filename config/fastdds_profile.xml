@@ -1,0 +1,30 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!--
+  Fast DDS profile of swarm_formation runs (FASTRTPS_DEFAULT_PROFILES_FILE, set by
+  scripts/run_swarm.py). A 512x492 bgr8 frame is 755 KB; Fast DDS's default
+  shared-memory segment is 512 KB, so frames would fall back to fragmented UDP.
+  A 16 MB segment carries several frames per participant through SHM.
+  UDPv4 stays for discovery (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST keeps it on loopback).
+-->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>shm_16mb</transport_id>
+      <type>SHM</type>
+      <segment_size>16777216</segment_size>
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="swarm_formation_participant" is_default_profile="true">
+    <rtps>
+      <useBuiltinTransports>false</useBuiltinTransports>
+      <userTransports>
+        <transport_id>shm_16mb</transport_id>
+        <transport_id>udp</transport_id>
+      </userTransports>
+    </rtps>
+  </participant>
+</profiles>

@@ -1,0 +1,117 @@
+"""Child processes of a run: start with prefixed logs, watch, stop without orphans."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Callable, TextIO
+
+REPO = Path(__file__).resolve().parents[2]
+FASTDDS_PROFILE = REPO / "config" / "fastdds_profile.xml"
+STOP_GRACE_S = (3.0, 2.0)  # SIGINT, then SIGTERM, then SIGKILL after these waits
+
+
+def ros_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment of every ROS process of a run: localhost only, its domain, the SHM profile."""
+    env = dict(os.environ if base is None else base)
+    env.update({
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "ROS_DOMAIN_ID": str(domain_id),
+        "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp",
+        "PYTHONUNBUFFERED": "1",
+    })
+    if FASTDDS_PROFILE.exists():
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
+    pythonpath = env.get("PYTHONPATH", "")
+    if str(REPO) not in pythonpath.split(os.pathsep):
+        env["PYTHONPATH"] = str(REPO) + (os.pathsep + pythonpath if pythonpath else "")
+    return env
+
+
+def domain_in_use(domain_id: int) -> bool:
+    """True if a DDS participant already holds this domain's first unicast discovery port on localhost."""
+    port = 7400 + 250 * domain_id + 10  # RTPS: PB + DG * d + d1 (participant 0's metatraffic unicast)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return True
+    return False
+
+
+def free_domain_id(rng) -> int:
+    """A random domain id (1..101: ports below the Linux ephemeral range) that nobody here uses."""
+    for _ in range(50):
+        d = int(rng.integers(1, 102))
+        if not domain_in_use(d):
+            return d
+    raise RuntimeError("no free ROS domain id found among 50 tries")
+
+
+class Child:
+    """One node process; its output lines go to a log file and, prefixed, to ``echo``."""
+
+    def __init__(self, name: str, argv: list[str], env: dict[str, str], log_path: Path,
+                 echo: Callable[[str], None]) -> None:
+        self.name = name
+        self.argv = argv
+        self.log_path = log_path
+        self.log_file: TextIO = open(log_path, "w", encoding="utf-8")
+        self.proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True, cwd=str(REPO))
+        self.echo = echo
+        self.thread = threading.Thread(target=self._pump, daemon=True, name=f"log-{name}")
+        self.thread.start()
+
+    def _pump(self) -> None:
+        assert self.proc.stdout is not None
+        for raw in iter(self.proc.stdout.readline, b""):
+            line = raw.decode("utf-8", "replace").rstrip("\n")
+            self.log_file.write(line + "\n")
+            self.log_file.flush()
+            self.echo(f"[{self.name}] {line}")
+        self.log_file.close()
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def poll(self) -> int | None:
+        return self.proc.poll()
+
+    def signal_group(self, sig: int) -> None:
+        try:
+            os.killpg(self.proc.pid, sig)  # its own session: the group id is its pid
+        except (ProcessLookupError, PermissionError):
+            pass
+
+
+def stop_all(children: list[Child]) -> None:
+    """SIGINT every process group, then SIGTERM, then SIGKILL; reap them all."""
+    for sig, wait_s in ((signal.SIGINT, STOP_GRACE_S[0]), (signal.SIGTERM, STOP_GRACE_S[1]), (signal.SIGKILL, 1.0)):
+        alive = [c for c in children if c.poll() is None]
+        if not alive:
+            break
+        for c in alive:
+            c.signal_group(sig)
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline and any(c.poll() is None for c in alive):
+            time.sleep(0.02)
+    for c in children:
+        c.signal_group(signal.SIGKILL)  # anything the node itself spawned
+        try:
+            c.proc.wait(timeout=1.0)
+        except subprocess.TimeoutExpired:
+            pass
+        c.thread.join(timeout=1.0)
+
+
+def node_argv(module: str, ros_args: list[str]) -> list[str]:
+    """``python -m swarm_formation.nodes.<module> --ros-args ...`` (works without installed scripts)."""
+    return [sys.executable, "-m", f"swarm_formation.nodes.{module}", "--ros-args", *ros_args]

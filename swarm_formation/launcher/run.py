@@ -1,0 +1,304 @@
+"""The launcher: one scenario as a ROS 2 system, every node its own process.
+
+``python scripts/run_swarm.py [--config FILE] [--realtime] [--duration S] [--seed N]
+[--out DIR] [--domain-id D] [--robots 1,3] [--export-params DIR]``
+
+Exit status: 0 goal reached without collision; 1 the run failed (a node died, a
+collision, goal not reached); 2 bad scenario or arguments; 130 / 143 interrupted
+by SIGINT / SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from swarm_formation.core.errors import ScenarioError
+from swarm_formation.core.scenario import load_scenario, vision_report
+from swarm_formation.launcher.processes import REPO, Child, free_domain_id, node_argv, ros_env, stop_all
+from swarm_formation.nodes.params import export_params, robot_params
+
+DEFAULT_SCENARIO = REPO / "config" / "paper_fig5.yaml"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="run_swarm.py", description="Run a swarm scenario as a ROS 2 system.")
+    p.add_argument("--config", default=str(DEFAULT_SCENARIO), help="scenario YAML (default: %(default)s)")
+    p.add_argument("--realtime", action="store_true", help="wall-clock time instead of lock-step sim time")
+    p.add_argument("--duration", type=float, help="override timing.duration_s (s)")
+    p.add_argument("--seed", type=int, help="override the scenario's seed")
+    p.add_argument("--out", help="output directory (default: runs/<scenario>-<time>)")
+    p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: a free random one)")
+    p.add_argument("--robots", help="comma-separated robot ids whose nodes to start here (default: all)")
+    p.add_argument("--export-params", metavar="DIR",
+                   help="write robot<i>.yaml params files for real robots into DIR and exit")
+    return p
+
+
+def parse_robots(text: str | None, ids: tuple[int, ...]) -> tuple[int, ...]:
+    if text is None:
+        return ids
+    try:
+        wanted = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(f"--robots: expected comma-separated robot ids, got {text!r}") from None
+    unknown = sorted(set(wanted) - set(ids))
+    if unknown:
+        raise ValueError(f"--robots: unknown robot ids {unknown} (robots: {list(ids)})")
+    return tuple(i for i in ids if i in wanted)
+
+
+class Console:
+    """Prefixed log lines and one progress line that stays at the bottom."""
+
+    def __init__(self, stream=sys.stdout) -> None:
+        self.stream = stream
+        self.tty = stream.isatty()
+        self.lock = threading.Lock()
+        self.progress = ""
+        self.last_plain = 0.0
+
+    def line(self, text: str) -> None:
+        with self.lock:
+            if self.tty and self.progress:
+                self.stream.write("\r\033[K")
+            self.stream.write(text + "\n")
+            if self.tty and self.progress:
+                self.stream.write(self.progress)
+            self.stream.flush()
+
+    def set_progress(self, text: str) -> None:
+        with self.lock:
+            self.progress = text
+            if self.tty:
+                self.stream.write("\r\033[K" + text)
+                self.stream.flush()
+            elif time.monotonic() - self.last_plain > 5.0:
+                self.stream.write(text + "\n")
+                self.stream.flush()
+                self.last_plain = time.monotonic()
+
+    def end_progress(self) -> None:
+        with self.lock:
+            if self.tty and self.progress:
+                self.stream.write("\n")
+                self.stream.flush()
+            self.progress = ""
+
+
+def progress_text(st: dict) -> str:
+    if not st.get("matched", True):
+        waiting = st.get("waiting", [])
+        return f"starting: waiting for {len(waiting)} endpoints ({', '.join(waiting[:3])}{' ...' if len(waiting) > 3 else ''})"
+    return (f"t = {st['t']:6.2f} / {st['duration']:g} s   {st['rtf']:5.1f} x real time   "
+            f"goal distance {st['goal_distance_m']:.3f} m   worst formation error {st['formation_error_m']:.3f} m"
+            + (f"   collisions {st['collisions']}" if st.get("collisions") else ""))
+
+
+def write_params(sc, out: Path, robot_ids, *, lockstep: bool) -> dict[str, Path]:
+    """Params files of this run (sim time on): world.yaml and robot<i>.yaml."""
+    pdir = out / "params"
+    pdir.mkdir(parents=True, exist_ok=True)
+    files = {}
+    for rid in robot_ids:
+        p = robot_params(sc, rid, lockstep=lockstep)
+        doc = {f"/robot{rid}/{node}": {"ros__parameters": {**values, "use_sim_time": True}}
+               for node, values in p.items()}
+        path = pdir / f"robot{rid}.yaml"
+        path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+        files[f"robot{rid}"] = path
+    return files
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        sc = load_scenario(args.config)
+        from swarm_formation.nodes.world import scenario_with_overrides
+
+        sc = scenario_with_overrides(sc, duration_s=args.duration, seed=args.seed)
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        robots = parse_robots(args.robots, sc.robot_ids)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.export_params:
+        for path in export_params(sc, args.export_params, robot_ids=robots):
+            print(f"wrote {path}")
+        return 0
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        print(f"error: --domain-id must be 0..232, got {args.domain_id}", file=sys.stderr)
+        return 2
+    return Run(sc, args, robots).execute()
+
+
+class Run:
+    """One launch: processes, progress, outcome."""
+
+    def __init__(self, sc, args, robots: tuple[int, ...]) -> None:
+        self.sc = sc
+        self.args = args
+        self.robots = robots
+        self.lockstep = not args.realtime
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        self.out = Path(args.out) if args.out else Path("runs") / f"{sc.name}-{stamp}"
+        self.domain = args.domain_id if args.domain_id is not None else free_domain_id(np.random.default_rng())
+        self.console = Console()
+        self.children: list[Child] = []
+        self.stop_reason: str | None = None
+        self.stop_code = 0
+        self.status: dict | None = None
+        self.t0 = time.monotonic()
+        self.startup_s: float | None = None
+
+    def on_signal(self, signum, _frame) -> None:
+        name = signal.Signals(signum).name
+        if self.stop_reason is None:
+            self.stop_reason = f"interrupted by {name}"
+            self.stop_code = 128 + signum
+
+    def spawn(self, name: str, module: str, ros_args: list[str], env: dict[str, str]) -> None:
+        log = self.out / "logs" / (name.replace("/", "_") + ".log")
+        self.children.append(Child(name, node_argv(module, ros_args), env, log, self.console.line))
+
+    def execute(self) -> int:
+        sc, out = self.sc, self.out
+        (out / "logs").mkdir(parents=True, exist_ok=True)
+        for stale in ("summary.json", "world_stats.json"):
+            (out / stale).unlink(missing_ok=True)
+        for line in vision_report(sc):
+            self.console.line(f"[vision] {line}")
+        mode = "lock-step (sim time)" if self.lockstep else "real time"
+        self.console.line(f"[launcher] scenario {sc.name} ({sc.path}), {len(sc.robots)} robots, {mode}, "
+                          f"ROS_DOMAIN_ID {self.domain}, output {out}")
+        others = [r for r in sc.robot_ids if r not in self.robots]
+        if others:
+            self.console.line(f"[launcher] robots {others} run elsewhere (same domain); the world waits for them. "
+                              f"Their params: run_swarm.py --export-params DIR")
+        env = ros_env(self.domain)
+        os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID",
+                                               "RMW_IMPLEMENTATION")})
+        if "FASTRTPS_DEFAULT_PROFILES_FILE" in env:
+            os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = env["FASTRTPS_DEFAULT_PROFILES_FILE"]
+        old = {s: signal.signal(s, self.on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            return self._run(env)
+        finally:
+            stop_all(self.children)
+            for s, h in old.items():
+                signal.signal(s, h)
+
+    def _run(self, env: dict[str, str]) -> int:
+        sc, out = self.sc, self.out
+        files = write_params(sc, out, self.robots, lockstep=self.lockstep)
+        world_params = {"/world": {"ros__parameters": {
+            "scenario": str(Path(sc.path).resolve()), "lockstep": self.lockstep, "out_dir": str(out.resolve()),
+            "duration_s": float(sc.timing.duration_s), "seed": int(sc.seed)}}}
+        (out / "params" / "world.yaml").write_text(yaml.safe_dump(world_params), encoding="utf-8")
+        self.spawn("world", "world", ["-r", "__node:=world", "--params-file", str(out / "params" / "world.yaml")],
+                   env)
+        camera = sc.sensing.mode == "camera"
+        for rid in self.robots:
+            ns = ["-r", f"__ns:=/robot{rid}", "--params-file", str(files[f"robot{rid}"])]
+            if camera:
+                self.spawn(f"robot{rid}/depth_estimator", "depth_estimator", ["-r", "__node:=depth_estimator", *ns],
+                           env)
+            self.spawn(f"robot{rid}/controller", "controller", ["-r", "__node:=controller", *ns], env)
+        self.console.line(f"[launcher] started {len(self.children)} processes: "
+                          + ", ".join(f"{c.name} ({c.pid})" for c in self.children))
+        code = self._watch()
+        self.console.end_progress()
+        return code
+
+    def _watch(self) -> int:
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+        from std_msgs.msg import String
+
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node("swarm_launcher", context=ctx, enable_rosout=False,
+                                 start_parameter_services=False)
+        node.create_subscription(String, "/sim/status", self.on_status, 10)
+        from rclpy.executors import SingleThreadedExecutor
+
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        world = self.children[0]
+        try:
+            while self.stop_reason is None:
+                ex.spin_once(timeout_sec=0.1)
+                code = world.poll()
+                if code is not None:
+                    world.thread.join(timeout=2.0)
+                    if code != 0:
+                        return self._fail(f"node died: world (exit code {code})", 1)
+                    return self._finish()
+                for c in self.children[1:]:
+                    rc = c.poll()
+                    if rc is not None:
+                        return self._fail(f"node died: {c.name} (exit code {rc})", 1)
+            return self._fail(self.stop_reason, self.stop_code)
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+
+    def on_status(self, msg) -> None:
+        try:
+            st = json.loads(msg.data)
+        except ValueError:
+            return
+        self.status = st
+        if st.get("matched") and self.startup_s is None:
+            self.startup_s = time.monotonic() - self.t0
+        self.console.set_progress(progress_text(st))
+
+    def _fail(self, reason: str, code: int) -> int:
+        self.console.end_progress()
+        self.console.line(f"[launcher] FAILED: {reason}; stopping all nodes")
+        stop_all(self.children)
+        self._write_launcher_json(reason, code)
+        return code
+
+    def _finish(self) -> int:
+        self.console.end_progress()
+        stop_all(self.children)
+        path = self.out / "summary.json"
+        if not path.exists():
+            return self._fail("the world ended without writing summary.json", 1)
+        s = json.loads(path.read_text())
+        errs = s["distance_error_m"]
+        fe = s["final_position_error_m"] or {}
+        self.console.line(f"[launcher] sim time {s['sim_time_s']:.2f} s in {s['wall_time_s']:.1f} s wall "
+                          f"({s['real_time_factor']:.1f} x real time); goal reached: {s['reached_goal']}; "
+                          f"final position error {fe.get('max', float('nan')):.4f} m; worst distance error "
+                          f"{max(e['max'] for e in errs.values()):.4f} m; collisions {s['collisions']}")
+        self.console.line(f"[launcher] summary: {path}")
+        reasons = []
+        if s["collisions"]:
+            reasons.append(f"collision ({s['collisions']} contacts)")
+        if not s["reached_goal"]:
+            reasons.append("goal not reached")
+        code = 1 if reasons else 0
+        self._write_launcher_json("; ".join(reasons) or "ok", code)
+        if reasons:
+            self.console.line(f"[launcher] FAILED: {'; '.join(reasons)}")
+        return code
+
+    def _write_launcher_json(self, outcome: str, code: int) -> None:
+        info = {"outcome": outcome, "exit_code": code, "domain_id": self.domain, "startup_s": self.startup_s,
+                "processes": {c.name: {"pid": c.pid, "exit_code": c.poll(), "log": str(c.log_path)}
+                              for c in self.children}}
+        (self.out / "launcher.json").write_text(json.dumps(info, indent=2) + "\n")

@@ -1,0 +1,136 @@
+"""What the nodes share: QoS profiles, matching messages by stamp, and the node main()."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import OrderedDict, deque
+from typing import Any, Callable
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+
+
+def lockstep_qos(depth: int = 10) -> QoSProfile:
+    """Lock-step topics: nothing may be lost, and a sample published before the subscriber
+    has matched is still delivered (transient local), so start-up races cannot eat frame 0."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def publisher_qos(lockstep: bool, depth: int = 10) -> QoSProfile:
+    """Publishers: reliable (matches reliable and best-effort subscribers)."""
+    if lockstep:
+        return lockstep_qos(depth)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def subscription_qos(lockstep: bool, depth: int = 10) -> QoSProfile:
+    """Subscriptions: lock-step, or sensor data (best effort: matches any camera or base driver)."""
+    return lockstep_qos(depth) if lockstep else qos_profile_sensor_data
+
+
+class StampMatcher:
+    """Pairs each primary message (detections, image) with the side messages (odom, pan) of its stamp.
+
+    Side values are buffered per stream by stamp (integer ns). A primary whose side
+    values have not all arrived is held, in order, until they have. With
+    ``timeout_s > 0`` a primary held longer takes the side values nearest in stamp
+    (real robots: odometry and camera never share stamps); ``timeout_s = 0`` waits
+    forever (lock-step: the world publishes everything of a frame with one stamp).
+    Ready pairs are ``(primary, {stream: value or None})``.
+    """
+
+    def __init__(self, streams: tuple[str, ...], timeout_s: float = 0.0, keep: int = 100) -> None:
+        self.streams = streams
+        self.timeout_s = timeout_s
+        self.keep = keep
+        self.side: dict[str, OrderedDict[int, Any]] = {s: OrderedDict() for s in streams}
+        self.pending: deque[tuple[int, Any, float]] = deque()
+
+    def add_side(self, stream: str, key: int, value: Any) -> list[tuple[Any, dict]]:
+        """Buffer a side value; return the pairs now ready, in order."""
+        buf = self.side[stream]
+        buf[key] = value
+        while len(buf) > self.keep:
+            buf.popitem(last=False)
+        return self._drain()
+
+    def add_primary(self, key: int, value: Any) -> list[tuple[Any, dict]]:
+        """Queue a primary; return the pairs now ready, in order."""
+        self.pending.append((key, value, time.monotonic()))
+        return self._drain()
+
+    def expire(self) -> list[tuple[Any, dict]]:
+        """Pairs for primaries held past the timeout (nearest side values, None where none yet)."""
+        out = []
+        now = time.monotonic()
+        while self.pending and self.timeout_s > 0 and now - self.pending[0][2] >= self.timeout_s:
+            key, value, _ = self.pending.popleft()
+            out.append((value, {s: self._nearest(s, key) for s in self.streams}))
+        return out + self._drain()
+
+    def _nearest(self, stream: str, key: int) -> Any:
+        buf = self.side[stream]
+        if not buf:
+            return None
+        return buf[min(buf, key=lambda k: abs(k - key))]
+
+    def _lookup(self, stream: str, key: int) -> tuple[bool, Any]:
+        buf = self.side[stream]
+        if key in buf:
+            return True, buf[key]
+        if self.timeout_s > 0 and buf and next(reversed(buf)) > key:
+            return True, self._nearest(stream, key)  # a newer value exists: the exact one will not come
+        return False, None
+
+    def _drain(self) -> list[tuple[Any, dict]]:
+        out = []
+        while self.pending:
+            key, value, _ = self.pending[0]
+            found = {s: self._lookup(s, key) for s in self.streams}
+            if not all(ok for ok, _ in found.values()):
+                break
+            self.pending.popleft()
+            out.append((value, {s: v for s, (_, v) in found.items()}))
+        return out
+
+
+def convert(node, topic: str, fn: Callable[[Any], Any], msg: Any) -> Any:
+    """``fn(msg)``, or None after logging ``topic: reason`` when the message is bad (never raises)."""
+    try:
+        return fn(msg)
+    except ValueError as exc:
+        node.get_logger().warning(f"{topic}: {exc}; skipped", throttle_duration_sec=1.0)
+        return None
+
+
+def run_node(build: Callable[[], Any], spin: Callable[[Any], None] | None = None) -> int:
+    """The Jazzy main(): init, build the node, spin (or ``spin(node)``), shut down cleanly.
+
+    A configuration error (ValueError while building) is logged and exits 2.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=sys.argv)
+    node = None
+    code = 0
+    try:
+        node = build()
+        if spin is None:
+            rclpy.spin(node)
+        else:
+            spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        if node is not None:
+            raise
+        print(f"configuration error: {exc}", file=sys.stderr, flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,117 @@
+"""Depth-estimator node of one robot: ``camera/image_raw`` -> ``detections``.
+
+Run it in the robot's namespace::
+
+    python -m swarm_formation.nodes.depth_estimator --ros-args -r __ns:=/robot3 --params-file robot3.yaml
+
+What it knows a priori (every robot's marker colour, height and radius; the
+obstacles' height and colour; its camera) comes from its parameters. With
+``use_camera_info`` the intrinsics come from ``camera/camera_info`` instead. With
+``camera_pan`` other than ``fixed`` the pan angle of each frame is read from
+``joint_states`` (joint ``camera_pan``, same stamp as the image). Detections are
+stamped with the image stamp; every image is answered with one message, empty
+or not.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from visualization_msgs.msg import MarkerArray
+
+from swarm_formation.core.errors import CameraError
+from swarm_formation.nodes import conversions as cv
+from swarm_formation.nodes.common import StampMatcher, convert, publisher_qos, run_node, subscription_qos
+from swarm_formation.nodes.params import ESTIMATOR_PARAMS, EstimatorConfig, declare, estimator_config
+
+
+def make_estimator(cfg: EstimatorConfig, camera=None):
+    """The core DepthEstimator of this robot's a priori knowledge (``camera``: a PinholeCamera override)."""
+    from swarm_formation.core.camera import PinholeCamera
+    from swarm_formation.core.estimator import DepthEstimator
+
+    cam = camera or PinholeCamera.from_spec(cfg.camera)
+    return DepthEstimator(cam, cfg.camera.mount_height_m, list(cfg.robots), cfg.obstacle_height_m,
+                          cfg.obstacle_color_bgr)
+
+
+class DepthEstimatorNode(Node):
+    """Adapter around the core DepthEstimator."""
+
+    def __init__(self) -> None:
+        super().__init__("depth_estimator")
+        self.cfg = cfg = estimator_config(declare(self, ESTIMATOR_PARAMS))
+        self.estimator = None if cfg.use_camera_info else make_estimator(cfg)
+        self.heights = {r.id: r.marker_height_m for r in cfg.robots}
+        ns = self.get_namespace().strip("/")
+        self.frame_id = f"{ns}/base_link" if ns else "base_link"
+        self.pan_from_joint = cfg.camera.pan != "fixed"
+        self.matcher = StampMatcher(("pan",), timeout_s=0.0 if cfg.lockstep else 0.2)
+        self.pub = self.create_publisher(MarkerArray, "detections", publisher_qos(cfg.lockstep))
+        self.create_subscription(Image, "camera/image_raw", self.on_image, subscription_qos(cfg.lockstep, depth=2))
+        if cfg.use_camera_info:
+            self.create_subscription(CameraInfo, "camera/camera_info", self.on_camera_info,
+                                     subscription_qos(cfg.lockstep, depth=2))
+        if self.pan_from_joint:
+            self.create_subscription(JointState, "joint_states", self.on_joint_states,
+                                     subscription_qos(cfg.lockstep, depth=50))
+            if not cfg.lockstep:
+                self.create_timer(0.1, lambda: self._answer(self.matcher.expire()))
+        self.get_logger().info(f"robot {cfg.robot_id}: camera {cfg.camera.width_px}x{cfg.camera.height_px}, "
+                               f"pan {cfg.camera.pan}, {len(cfg.robots)} known markers")
+
+    def on_camera_info(self, msg: CameraInfo) -> None:
+        if self.estimator is not None:
+            return
+        try:
+            from swarm_formation.core.camera import PinholeCamera
+
+            w, h, K, D = cv.camera_info_to_intrinsics(msg)
+            self.estimator = make_estimator(self.cfg, PinholeCamera(w, h, K, D))
+        except (ValueError, CameraError) as exc:
+            self.get_logger().warning(f"camera/camera_info: {exc}; skipped")
+            return
+        self.get_logger().info(f"intrinsics from camera/camera_info: {w}x{h}, fx {K[0, 0]:.1f}, fy {K[1, 1]:.1f}")
+
+    def on_joint_states(self, msg: JointState) -> None:
+        yaw = convert(self, "joint_states", cv.msg_to_pan, msg)
+        if yaw is not None:
+            self._answer(self.matcher.add_side("pan", cv.stamp_key(msg.header.stamp), yaw))
+
+    def on_image(self, msg: Image) -> None:
+        if self.pan_from_joint:
+            self._answer(self.matcher.add_primary(cv.stamp_key(msg.header.stamp), msg))
+        else:
+            self._answer([(msg, {"pan": self.cfg.camera_yaw_rad})])
+
+    def _answer(self, pairs) -> None:
+        for msg, side in pairs:
+            yaw = side["pan"]
+            stamp_s = cv.from_stamp(msg.header.stamp)
+            dets = []
+            if self.estimator is None:
+                self.get_logger().warning("camera/image_raw: no camera_info yet; answered with no detections",
+                                          throttle_duration_sec=2.0)
+            elif yaw is None:
+                self.get_logger().warning("camera/image_raw: no pan angle yet; answered with no detections",
+                                          throttle_duration_sec=2.0)
+            else:
+                try:
+                    dets = self.estimator.estimate(cv.msg_to_image(msg), float(yaw), stamp_s=stamp_s)
+                except (ValueError, CameraError) as exc:
+                    # Still answer: the controller (and the lock-step world) expects one message per frame.
+                    self.get_logger().warning(f"camera/image_raw: {exc}; answered with no detections",
+                                              throttle_duration_sec=2.0)
+            self.pub.publish(cv.detections_to_msg(dets, stamp_s, self.frame_id, self.heights,
+                                                  self.cfg.obstacle_height_m))
+
+
+def main() -> None:
+    """Console script ``depth_estimator``."""
+    sys.exit(run_node(DepthEstimatorNode))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,302 @@
+"""Per-robot node parameters: built from a scenario, declared in the nodes, validated here.
+
+One function, :func:`robot_params`, builds what robot i's two nodes need from a
+:class:`Scenario`; the launcher passes it to the nodes and ``--export-params``
+writes it as ``robot<i>.yaml`` (``/robot<i>/depth_estimator: ros__parameters:``,
+``/robot<i>/controller: ros__parameters:``) for a real robot. Only robot i's own
+knowledge goes in: its identity, camera and goal, the formation distances it
+keeps, and what it knows a priori of every robot's marker (id, colour, height,
+radius) and of obstacles. Nothing of another robot's state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from swarm_formation.core.scenario import (
+    KINEMATICS,
+    PAN_MODES,
+    ROLES,
+    CameraSpec,
+    ControlParams,
+    RobotSpec,
+    Scenario,
+)
+
+REQUIRED = object()  # marks a parameter without a default: it must come from the params file
+
+# name -> default (its type is the type of the default; REQUIRED ones are typed by the example)
+ESTIMATOR_PARAMS: dict[str, Any] = {
+    "robot_id": REQUIRED,
+    "width_px": REQUIRED,
+    "height_px": REQUIRED,
+    "fx_px": REQUIRED,
+    "fy_px": REQUIRED,
+    "cx_px": REQUIRED,
+    "cy_px": REQUIRED,
+    "distortion": [0.0, 0.0, 0.0, 0.0, 0.0],
+    "mount_height_m": REQUIRED,
+    "camera_pan": "fixed",
+    "camera_yaw_rad": 0.0,
+    "use_camera_info": False,
+    "marker_ids": REQUIRED,
+    "marker_colors_bgr": REQUIRED,
+    "marker_heights_m": REQUIRED,
+    "marker_radii_m": REQUIRED,
+    "obstacle_height_m": REQUIRED,
+    "obstacle_color_bgr": [40, 40, 40],
+    "lockstep": False,
+}
+CONTROL_FIELDS = tuple(f.name for f in fields(ControlParams))
+CONTROLLER_PARAMS: dict[str, Any] = {
+    "robot_id": REQUIRED,
+    "role": REQUIRED,
+    "neighbour_ids": [0],  # [0]: none (ROS cannot declare an empty array with a type from a default)
+    "neighbour_distances_m": [0.0],
+    "goal_odom_m": [0.0, 0.0],
+    "kinematics": REQUIRED,
+    "radius_m": REQUIRED,
+    **{name: REQUIRED for name in CONTROL_FIELDS},
+    "camera_pan": "fixed",  # 'tracking': the controller points the pan servo
+    "camera_hfov_rad": 0.0,  # needed with 'tracking'
+    "lockstep": False,
+    "odom_timeout_s": 0.2,
+}
+TYPE_EXAMPLES: dict[str, Any] = {
+    "robot_id": 1, "width_px": 1, "height_px": 1, "marker_ids": [1], "marker_colors_bgr": [1],
+    "role": "", "kinematics": "", "marker_heights_m": [1.0], "marker_radii_m": [1.0],
+}
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """What a robot's depth estimator knows a priori."""
+
+    robot_id: int
+    camera: CameraSpec
+    camera_yaw_rad: float
+    use_camera_info: bool
+    robots: tuple[RobotSpec, ...]  # markers of every robot: id, colour, height, radius (start is unused)
+    obstacle_height_m: float
+    obstacle_color_bgr: tuple[int, int, int]
+    lockstep: bool
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """What a robot's controller knows."""
+
+    robot_id: int
+    role: str
+    neighbours: tuple[tuple[int, float], ...]
+    goal_odom: np.ndarray | None
+    control: ControlParams
+    kinematics: str
+    radius_m: float
+    camera_pan: str
+    camera_hfov_rad: float
+    lockstep: bool
+    odom_timeout_s: float
+
+
+# --------------------------------------------------------------------------- from a scenario
+
+
+def robot_params(sc: Scenario, robot_id: int, *, lockstep: bool = False) -> dict[str, dict[str, Any]]:
+    """``{'depth_estimator': {...}, 'controller': {...}}`` ROS parameters of robot ``robot_id``."""
+    cam = sc.camera
+    me = sc.robot(robot_id)
+    est = {
+        "robot_id": robot_id,
+        "width_px": cam.width_px, "height_px": cam.height_px,
+        "fx_px": cam.fx_px, "fy_px": cam.fy_px, "cx_px": cam.cx_px, "cy_px": cam.cy_px,
+        "distortion": [float(x) for x in cam.distortion],
+        "mount_height_m": cam.mount_height_m,
+        "camera_pan": cam.pan,
+        "camera_yaw_rad": me.camera_yaw_rad,
+        "use_camera_info": False,
+        "marker_ids": [r.id for r in sc.robots],
+        "marker_colors_bgr": [int(c) for r in sc.robots for c in r.color_bgr],
+        "marker_heights_m": [r.marker_height_m for r in sc.robots],
+        "marker_radii_m": [r.radius_m for r in sc.robots],
+        "obstacle_height_m": sc.obstacle_height_m,
+        "obstacle_color_bgr": [int(c) for c in sc.obstacle_color_bgr],
+        "lockstep": lockstep,
+    }
+    neighbours = sc.formation.neighbours(robot_id)
+    goal = sc.goal_in_start_frame(robot_id)
+    ctrl = {
+        "robot_id": robot_id,
+        "role": sc.formation.role(robot_id),
+        "neighbour_ids": [j for j, _ in neighbours] or [0],
+        "neighbour_distances_m": [float(d) for _, d in neighbours] or [0.0],
+        "goal_odom_m": [float(goal[0]), float(goal[1])] if goal is not None else [0.0, 0.0],
+        "kinematics": sc.kinematics,
+        "radius_m": me.radius_m,
+        **{name: float(getattr(sc.control, name)) for name in CONTROL_FIELDS},
+        "camera_pan": cam.pan,
+        "camera_hfov_rad": cam.hfov_rad,
+        "lockstep": lockstep,
+        "odom_timeout_s": 0.0 if lockstep else CONTROLLER_PARAMS["odom_timeout_s"],
+    }
+    return {"depth_estimator": _plain(est), "controller": _plain(ctrl)}
+
+
+def params_file_text(sc: Scenario, robot_id: int, *, lockstep: bool = False) -> str:
+    """The ``robot<i>.yaml`` params file of one robot (both nodes, fully qualified names)."""
+    p = robot_params(sc, robot_id, lockstep=lockstep)
+    doc = {f"/robot{robot_id}/{node}": {"ros__parameters": values} for node, values in p.items()}
+    header = (f"# Parameters of robot {robot_id}'s nodes, from scenario {sc.name!r} ({sc.path}).\n"
+              f"# On the robot: python -m swarm_formation.nodes.depth_estimator --ros-args "
+              f"-r __ns:=/robot{robot_id} --params-file robot{robot_id}.yaml\n")
+    return header + yaml.safe_dump(doc, sort_keys=False)
+
+
+def export_params(sc: Scenario, out_dir: str | Path, *, lockstep: bool = False,
+                  robot_ids: tuple[int, ...] | None = None) -> list[Path]:
+    """Write ``robot<i>.yaml`` for the robots (all by default); return the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for rid in robot_ids or sc.robot_ids:
+        path = out / f"robot{rid}.yaml"
+        path.write_text(params_file_text(sc, rid, lockstep=lockstep), encoding="utf-8")
+        paths.append(path)
+    return paths
+
+
+def _plain(d: dict[str, Any]) -> dict[str, Any]:
+    """numpy scalars to Python ones (for YAML and rclpy)."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, (list, tuple)):
+            out[k] = [x.item() if hasattr(x, "item") else x for x in v]
+        else:
+            out[k] = v.item() if hasattr(v, "item") else v
+    return out
+
+
+# --------------------------------------------------------------------------- declared parameters
+
+
+def declare(node, spec: dict[str, Any]) -> dict[str, Any]:
+    """Declare every parameter of ``spec`` on an rclpy node and return the values.
+
+    Raises ValueError naming a required parameter that was not given.
+    """
+    from rclpy.exceptions import ParameterUninitializedException
+    from rclpy.parameter import Parameter
+
+    values = {}
+    for name, default in spec.items():
+        if default is REQUIRED:
+            node.declare_parameter(name, Parameter.Type.from_parameter_value(_type_example(name)))
+        else:
+            node.declare_parameter(name, default)
+        try:
+            values[name] = node.get_parameter(name).value
+        except ParameterUninitializedException:
+            raise ValueError(f"parameter {name!r} is required (give it with --params-file)") from None
+    return values
+
+
+def _type_example(name: str) -> Any:
+    return TYPE_EXAMPLES.get(name, 1.0)
+
+
+def _finite(values: dict[str, Any], name: str, *, positive: bool = False, low: float | None = None) -> float:
+    x = float(values[name])
+    if not math.isfinite(x) or (positive and x <= 0) or (low is not None and x < low):
+        cond = "> 0" if positive else f">= {low:g}" if low is not None else "finite"
+        raise ValueError(f"parameter {name!r} must be {cond}, got {values[name]}")
+    return x
+
+
+def estimator_config(v: dict[str, Any]) -> EstimatorConfig:
+    """Validate the depth estimator's parameters; ValueError names the parameter."""
+    rid = int(v["robot_id"])
+    if rid < 1:
+        raise ValueError(f"parameter 'robot_id' must be >= 1, got {rid}")
+    if v["camera_pan"] not in PAN_MODES:
+        raise ValueError(f"parameter 'camera_pan' must be one of {', '.join(PAN_MODES)}, got {v['camera_pan']!r}")
+    dist = [float(x) for x in v["distortion"]]
+    if len(dist) not in (4, 5) or not all(math.isfinite(x) for x in dist):
+        raise ValueError(f"parameter 'distortion' must be 4 or 5 finite plumb_bob coefficients, got {dist}")
+    dist += [0.0] * (5 - len(dist))
+    cam = CameraSpec(
+        width_px=int(v["width_px"]), height_px=int(v["height_px"]),
+        fx_px=_finite(v, "fx_px", positive=True), fy_px=_finite(v, "fy_px", positive=True),
+        cx_px=_finite(v, "cx_px", low=0.0), cy_px=_finite(v, "cy_px", low=0.0),
+        distortion=tuple(dist),  # type: ignore[arg-type]
+        mount_height_m=_finite(v, "mount_height_m", positive=True), pan=v["camera_pan"],
+        noise_std=0.0, range_tolerance=0.02,
+    )
+    if cam.width_px < 2 or cam.height_px < 2:
+        raise ValueError(f"parameters 'width_px', 'height_px' must be >= 2, got {cam.width_px}x{cam.height_px}")
+    ids = [int(x) for x in v["marker_ids"]]
+    n = len(ids)
+    colors, heights, radii = list(v["marker_colors_bgr"]), list(v["marker_heights_m"]), list(v["marker_radii_m"])
+    if len(set(ids)) != n or n < 1:
+        raise ValueError(f"parameter 'marker_ids' must list distinct robot ids, got {ids}")
+    if len(colors) != 3 * n or len(heights) != n or len(radii) != n:
+        raise ValueError(f"parameters 'marker_colors_bgr' (3 per robot), 'marker_heights_m', 'marker_radii_m' "
+                         f"must match 'marker_ids' ({n} robots)")
+    if not all(0 <= int(c) <= 255 for c in colors):
+        raise ValueError("parameter 'marker_colors_bgr' must hold integers 0..255")
+    if not all(math.isfinite(h) and h > 0 for h in heights + radii):
+        raise ValueError("parameters 'marker_heights_m' and 'marker_radii_m' must be > 0")
+    robots = tuple(RobotSpec(id=i, start=np.zeros(3), radius_m=float(radii[k]), marker_height_m=float(heights[k]),
+                             color_bgr=tuple(int(c) for c in colors[3 * k:3 * k + 3]),  # type: ignore[arg-type]
+                             camera_yaw_rad=0.0)
+                   for k, i in enumerate(ids))
+    oc = [int(c) for c in v["obstacle_color_bgr"]]
+    if len(oc) != 3 or not all(0 <= c <= 255 for c in oc):
+        raise ValueError(f"parameter 'obstacle_color_bgr' must be 3 integers 0..255, got {oc}")
+    return EstimatorConfig(robot_id=rid, camera=cam, camera_yaw_rad=_finite(v, "camera_yaw_rad"),
+                           use_camera_info=bool(v["use_camera_info"]), robots=robots,
+                           obstacle_height_m=_finite(v, "obstacle_height_m", positive=True),
+                           obstacle_color_bgr=tuple(oc),  # type: ignore[arg-type]
+                           lockstep=bool(v["lockstep"]))
+
+
+def controller_config(v: dict[str, Any]) -> ControllerConfig:
+    """Validate the controller's parameters; ValueError names the parameter."""
+    rid = int(v["robot_id"])
+    if rid < 1:
+        raise ValueError(f"parameter 'robot_id' must be >= 1, got {rid}")
+    role = v["role"]
+    if role not in ROLES:
+        raise ValueError(f"parameter 'role' must be one of {', '.join(ROLES)}, got {role!r}")
+    if v["kinematics"] not in KINEMATICS:
+        raise ValueError(f"parameter 'kinematics' must be one of {', '.join(KINEMATICS)}, got {v['kinematics']!r}")
+    ids = [int(x) for x in v["neighbour_ids"] if int(x) != 0]
+    dists = [float(x) for x in v["neighbour_distances_m"]][: len(ids)]
+    want = {"leader": 0, "first_follower": 1, "ordinary_follower": 2}[role]
+    if len(ids) != want or len(dists) != want:
+        raise ValueError(f"parameters 'neighbour_ids', 'neighbour_distances_m': a {role} has {want} neighbours, "
+                         f"got ids {ids} and distances {dists}")
+    if rid in ids or not all(math.isfinite(d) and d > 0 for d in dists):
+        raise ValueError("parameters 'neighbour_ids', 'neighbour_distances_m': other robots at distances > 0")
+    goal = [float(x) for x in v["goal_odom_m"]]
+    if len(goal) != 2 or not all(math.isfinite(x) for x in goal):
+        raise ValueError(f"parameter 'goal_odom_m' must be [x, y] (m), got {goal}")
+    control = ControlParams(**{name: _finite(v, name) for name in CONTROL_FIELDS})
+    if v["camera_pan"] not in PAN_MODES:
+        raise ValueError(f"parameter 'camera_pan' must be one of {', '.join(PAN_MODES)}, got {v['camera_pan']!r}")
+    if v["camera_pan"] == "tracking":
+        _finite(v, "camera_hfov_rad", positive=True)
+    for name in ("vbar_mps", "eps_k", "eps_f", "fov_rad", "alpha", "neighbour_timeout_s"):
+        _finite(v, name, positive=True)
+    return ControllerConfig(
+        robot_id=rid, role=role, neighbours=tuple(zip(ids, dists)),
+        goal_odom=np.array(goal) if role in ("leader", "first_follower") else None,
+        control=control, kinematics=v["kinematics"], radius_m=_finite(v, "radius_m", positive=True),
+        camera_pan=v["camera_pan"], camera_hfov_rad=float(v["camera_hfov_rad"]),
+        lockstep=bool(v["lockstep"]), odom_timeout_s=_finite(v, "odom_timeout_s", low=0.0),
+    )

@@ -1,0 +1,430 @@
+"""The simulated world as a ROS node (simulation only; a real robot has drivers instead).
+
+It owns one core :class:`World`, renders every robot's camera frames and
+publishes, per robot ``/robot<i>/``: ``camera/image_raw``, ``camera/camera_info``,
+``odom`` and (camera pan not ``fixed``) ``joint_states``; with ideal sensing it
+publishes ``detections`` itself instead of images. Globally: ``/clock``,
+``/sim/ground_truth`` (PoseArray, world frame, pose k = robot k+1) and
+``/sim/status`` (std_msgs/String, JSON, for the launcher's progress line). It
+subscribes ``/robot<i>/cmd_vel`` and, with camera pan ``tracking``,
+``/robot<i>/camera/pan_command`` (JointState ``camera_pan``: the servo set-point,
+applied with the command of the same frame).
+
+Lock-step (default): frame k is exactly one iteration of ``core.simulator``::
+
+    world.advance(t_k); log; stop if the goal has held   (GoalMonitor)
+    publish /clock t_k, then per robot odom(t_k), image(t_k), all stamped t_k
+    wait for one cmd_vel (and pan_command) from every robot in wait_for_robots
+    world.command(i, cmd_i, t_k, pan_i)                 (applied at t_k + delay)
+
+Real time: frames go out on the wall clock at the frame rate; each cmd_vel that
+arrives is applied at max(capture stamp + delay, now); nothing waits.
+
+At the end (goal reached and settled, or duration) it writes ``summary.json``
+(core ``metrics.summarize`` keys), ``trajectory.csv``/``.npz`` and
+``world_stats.json`` (start-up, latency, frames) into ``out_dir`` and exits 0.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections import deque
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseArray, Twist
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
+from swarm_formation.core.errors import ScenarioError
+from swarm_formation.core.metrics import GoalMonitor, TrajectoryLog, goal_errors, summarize, worst_formation_error
+from swarm_formation.core.scenario import Scenario, load_scenario
+from swarm_formation.core.world import World
+from swarm_formation.nodes import conversions as cv
+from swarm_formation.nodes.common import convert, publisher_qos, subscription_qos
+from swarm_formation.nodes.params import declare
+
+WORLD_PARAMS = {
+    "scenario": "",
+    "lockstep": True,
+    "realtime_factor": 1.0,  # real-time mode: sim seconds per wall second
+    "out_dir": "",
+    "duration_s": 0.0,  # > 0 overrides the scenario's
+    "seed": -1,  # >= 0 overrides the scenario's
+    "sensing": "",  # '' = the scenario's; 'camera' | 'ideal'
+    "wait_for_robots": [0],  # lock-step waits for these robots' cmd_vel; [0] = all
+    "stop_at_goal": True,
+    "status_period_s": 0.2,  # wall seconds between /sim/status messages
+    "startup_timeout_s": 0.0,  # > 0: give up waiting for the nodes after this long (exit 1)
+}
+WAIT_LOG_PERIOD_S = 5.0
+
+
+def scenario_with_overrides(sc: Scenario, *, duration_s: float | None = None, seed: int | None = None) -> Scenario:
+    """The scenario with the launcher's --duration and --seed applied (None: keep)."""
+    if duration_s is not None:
+        if not (math.isfinite(duration_s) and duration_s > 0):
+            raise ScenarioError(f"{sc.path}: --duration must be > 0 s, got {duration_s}")
+        sc = sc.with_overrides(timing=replace(sc.timing, duration_s=float(duration_s)))
+    if seed is not None:
+        if seed < 0:
+            raise ScenarioError(f"{sc.path}: --seed must be >= 0, got {seed}")
+        sc = sc.with_overrides(seed=int(seed))
+    return sc
+
+
+class WorldNode(Node):
+    """Simulation: ground truth, cameras, odometry, clock; applies cmd_vel."""
+
+    def __init__(self) -> None:
+        super().__init__("world")
+        self.t_created = time.monotonic()
+        v = declare(self, WORLD_PARAMS)
+        if not v["scenario"]:
+            raise ValueError("parameter 'scenario' (path of the scenario YAML) is required")
+        try:
+            sc = scenario_with_overrides(load_scenario(v["scenario"]),
+                                         duration_s=v["duration_s"] if v["duration_s"] > 0 else None,
+                                         seed=v["seed"] if v["seed"] >= 0 else None)
+        except ScenarioError as exc:
+            raise ValueError(str(exc)) from None
+        if v["sensing"] not in ("", "camera", "ideal"):
+            raise ValueError(f"parameter 'sensing' must be camera or ideal, got {v['sensing']!r}")
+        if not (v["realtime_factor"] > 0):
+            raise ValueError(f"parameter 'realtime_factor' must be > 0, got {v['realtime_factor']}")
+        self.sc = sc
+        self.lockstep = bool(v["lockstep"])
+        self.rate = float(v["realtime_factor"])
+        self.out_dir = Path(v["out_dir"]) if v["out_dir"] else None
+        self.stop_at_goal = bool(v["stop_at_goal"])
+        self.status_period_s = float(v["status_period_s"])
+        self.startup_timeout_s = float(v["startup_timeout_s"])
+        self.world = World(sc, sensing=v["sensing"] or None)
+        self.camera = self.world.sensing == "camera"
+        self.pan_joint = sc.camera.pan != "fixed"
+        self.tracking = sc.camera.pan == "tracking"
+        ids = sc.robot_ids
+        wait = [int(i) for i in v["wait_for_robots"] if int(i) != 0] or list(ids)
+        unknown = sorted(set(wait) - set(ids))
+        if unknown:
+            raise ValueError(f"parameter 'wait_for_robots': unknown robot ids {unknown} (robots: {list(ids)})")
+        self.wait_ids = tuple(i for i in ids if i in wait)
+
+        pq = publisher_qos(self.lockstep)
+        self.clock_pub = self.create_publisher(Clock, "/clock", 10)
+        self.truth_pub = self.create_publisher(PoseArray, "/sim/ground_truth", 10)
+        self.status_pub = self.create_publisher(String, "/sim/status", 10)
+        self.pubs: dict[int, dict] = {}
+        self.inbox: dict[int, deque] = {}
+        self.pan_inbox: dict[int, deque] = {}
+        for rid in ids:
+            ns = f"/robot{rid}"
+            p = {"odom": self.create_publisher(Odometry, f"{ns}/odom", pq),
+                 "info": self.create_publisher(CameraInfo, f"{ns}/camera/camera_info", publisher_qos(self.lockstep, 2))}
+            if self.camera:
+                p["image"] = self.create_publisher(Image, f"{ns}/camera/image_raw", publisher_qos(self.lockstep, 2))
+            else:
+                p["dets"] = self.create_publisher(MarkerArray, f"{ns}/detections", pq)
+            if self.pan_joint:
+                p["pan"] = self.create_publisher(JointState, f"{ns}/joint_states", pq)
+            self.pubs[rid] = p
+            self.inbox[rid] = deque()
+            self.pan_inbox[rid] = deque()
+            self.create_subscription(Twist, f"{ns}/cmd_vel", lambda msg, rid=rid: self.on_cmd(rid, msg),
+                                     subscription_qos(self.lockstep, depth=50))
+            if self.tracking:
+                self.create_subscription(JointState, f"{ns}/camera/pan_command",
+                                         lambda msg, rid=rid: self.on_pan(rid, msg),
+                                         subscription_qos(self.lockstep, depth=50))
+
+        self.executor_ = SingleThreadedExecutor(context=self.context)
+        self.executor_.add_node(self)
+        self.log = TrajectoryLog(ids)
+        self.monitor = GoalMonitor(sc)
+        self.reached = False
+        self.k = 0
+        self.t_run0 = None
+        self.last_status = -math.inf
+        self.startup_s = None
+        # real-time bookkeeping: per robot the frames awaiting their command (stamp, wall sent)
+        self.awaiting: dict[int, deque] = {rid: deque() for rid in ids}
+        self.latencies_s: list[float] = []
+        self.frames_sent = 0
+        self.cmds_received = 0
+        self.frames_skipped = 0
+        self.bad_cmds = 0
+        mode = "lock-step" if self.lockstep else f"real time x{self.rate:g}"
+        self.get_logger().info(f"scenario {sc.name!r}: {len(ids)} robots, {self.world.sensing} sensing, {mode}, "
+                               f"duration {sc.timing.duration_s:g} s, seed {sc.seed}")
+
+    # ------------------------------------------------------------------ callbacks
+
+    def on_pan(self, rid: int, msg: JointState) -> None:
+        yaw = convert(self, f"/robot{rid}/camera/pan_command", cv.msg_to_pan, msg)
+        if self.lockstep or yaw is not None:
+            self.pan_inbox[rid].append(yaw)  # lock-step: a bad set-point still answers its frame (pan kept)
+
+    def pop_pan(self, rid: int) -> float | None:
+        q = self.pan_inbox[rid]
+        if self.lockstep:
+            return q.popleft() if q else None
+        yaw = q[-1] if q else None  # real time: the newest set-point
+        q.clear()
+        return yaw
+
+    def on_cmd(self, rid: int, msg: Twist) -> None:
+        cmd = convert(self, f"/robot{rid}/cmd_vel", cv.twist_to_cmd, msg)
+        self.bad_cmds += cmd is None
+        self.cmds_received += 1
+        if self.lockstep:
+            # A bad command still answers its frame (as zero): the frame must not wait forever.
+            self.inbox[rid].append(np.zeros(3) if cmd is None else cmd)
+            return
+        stamp = None
+        if self.awaiting[rid]:
+            stamp, sent = self.awaiting[rid].popleft()
+            self.latencies_s.append(time.monotonic() - sent)
+        if cmd is None:
+            return
+        now = self.sim_now()
+        self.world.advance(max(now, self.world.t_s))
+        self.world.command(rid, cmd, stamp if stamp is not None else self.world.t_s, self.pop_pan(rid))
+
+    # ------------------------------------------------------------------ helpers
+
+    def sim_now(self) -> float:
+        return (time.monotonic() - self.t_run0) * self.rate
+
+    def spin_for(self, timeout_s: float) -> None:
+        self.executor_.spin_once(timeout_sec=max(timeout_s, 0.0))
+
+    def missing_endpoints(self) -> list[str]:
+        """What the run still waits for before frame 0 (nodes not yet matched)."""
+        out = []
+        for rid in self.wait_ids:
+            p = self.pubs[rid]
+            if self.count_publishers(f"/robot{rid}/cmd_vel") < 1:
+                out.append(f"robot{rid}/controller (cmd_vel)")
+            if p["odom"].get_subscription_count() < 1:
+                out.append(f"robot{rid}/controller (odom)")
+            if self.camera and p["image"].get_subscription_count() < 1:
+                out.append(f"robot{rid}/depth_estimator (camera/image_raw)")
+            if not self.camera and p["dets"].get_subscription_count() < 1:
+                out.append(f"robot{rid}/controller (detections)")
+            readers = int(self.camera) + int(self.tracking)  # estimator reads the pan; a tracking controller too
+            if self.pan_joint and p["pan"].get_subscription_count() < readers:
+                out.append(f"robot{rid} (joint_states)")
+            if self.tracking and self.count_publishers(f"/robot{rid}/camera/pan_command") < 1:
+                out.append(f"robot{rid}/controller (camera/pan_command)")
+        return out
+
+    def wait_for_nodes(self) -> bool:
+        last_log = time.monotonic()
+        while rclpy.ok(context=self.context):
+            missing = self.missing_endpoints()
+            if not missing:
+                self.startup_s = time.monotonic() - self.t_created
+                self.get_logger().info(f"all nodes matched after {self.startup_s:.2f} s")
+                self.publish_status(force=True)
+                return True
+            now = time.monotonic()
+            if self.startup_timeout_s > 0 and now - self.t_created > self.startup_timeout_s:
+                self.get_logger().error(f"start-up timed out; missing: {', '.join(missing)}")
+                return False
+            if now - last_log > WAIT_LOG_PERIOD_S:
+                self.get_logger().info(f"waiting for: {', '.join(missing)}")
+                last_log = now
+            self.publish_status(waiting=missing)
+            self.spin_for(0.05)
+        return False
+
+    def publish_status(self, *, force: bool = False, done: bool = False, waiting: list[str] | None = None) -> None:
+        now = time.monotonic()
+        if not force and not done and now - self.last_status < self.status_period_s:
+            return
+        self.last_status = now
+        t = self.log.times[-1] if self.log.times else 0.0
+        wall = now - self.t_run0 if self.t_run0 is not None else 0.0
+        row = self.world.ground_truth()
+        status = {
+            "t": t, "wall": wall, "rtf": t / wall if wall > 0 else 0.0,
+            "duration": self.sc.timing.duration_s,
+            "matched": waiting is None, "waiting": waiting or [],
+            "reached": self.reached, "collisions": len(self.world.collisions),
+            "formation_error_m": worst_formation_error(self.sc, row),
+            "goal_distance_m": goal_errors(self.sc, row)["max"],
+            "done": done,
+        }
+        self.status_pub.publish(String(data=json.dumps(status)))
+
+    def publish_frame(self, t_k: float) -> None:
+        """Clock, ground truth and every robot's sensors at t_k (rendered in robot order: one noise stream)."""
+        self.clock_pub.publish(Clock(clock=cv.to_stamp(t_k)))
+        self.truth_pub.publish(cv.poses_to_pose_array(self.world.ground_truth(), t_k))
+        w = self.world
+        wall = time.monotonic()
+        for n, rid in enumerate(self.sc.robot_ids):
+            p = self.pubs[rid]
+            base = f"robot{rid}/base_link"
+            p["odom"].publish(cv.odom_msg(w.odom(rid), w.applied[n], t_k, f"robot{rid}/odom", base))
+            yaw = w.camera_yaw_body(rid)
+            if self.pan_joint:
+                p["pan"].publish(cv.pan_msg(yaw, t_k))
+            if self.camera:
+                p["info"].publish(cv.camera_info_msg(self.sc.camera, t_k, f"robot{rid}/camera"))
+                p["image"].publish(cv.image_to_msg(w.render(rid), t_k, f"robot{rid}/camera"))
+            else:
+                heights = {r.id: r.marker_height_m for r in self.sc.robots}
+                p["dets"].publish(cv.detections_to_msg(w.ideal_detections(rid, t_k), t_k, base, heights,
+                                                       self.sc.obstacle_height_m))
+            if not self.lockstep:
+                self.awaiting[rid].append((t_k, wall))
+                while len(self.awaiting[rid]) > 10:  # never answered: dropped on the way
+                    self.awaiting[rid].popleft()
+        self.frames_sent += 1
+
+    def step_truth(self, t_k: float) -> bool:
+        """Advance to t_k and log; True when the run is over (goal reached and settled)."""
+        self.world.advance(t_k)
+        truth = self.world.ground_truth()
+        self.log.append(t_k, truth, self.world.applied)
+        if self.stop_at_goal and self.monitor.update(t_k, truth):
+            self.reached = True
+        return self.reached
+
+    # ------------------------------------------------------------------ the loops
+
+    def n_frames(self) -> int:
+        t = self.sc.timing
+        return int(np.floor(t.duration_s * t.frame_rate_hz + 1e-9)) + 1
+
+    def run(self) -> None:
+        """Wait for the nodes, run to the end, write the outputs."""
+        interrupted = False
+        ok = False
+        try:
+            ok = self.wait_for_nodes()
+            if ok:
+                self.t_run0 = time.monotonic()
+                self.run_lockstep() if self.lockstep else self.run_realtime()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            interrupted = True
+        if not self.stop_at_goal:
+            self.reached = self.monitor.reached
+        if self.t_run0 is not None:
+            self.write_outputs(interrupted)
+        if rclpy.ok(context=self.context):
+            self.publish_status(done=True)
+            self.spin_for(0.1)
+        if not ok and not interrupted:
+            raise SystemExit(1)
+
+    def run_lockstep(self) -> None:
+        for k in range(self.n_frames()):
+            self.k = k
+            t_k = self.world.frame_time(k)
+            if self.step_truth(t_k):
+                break
+            self.publish_frame(t_k)
+            waited_since = time.monotonic()
+            while True:
+                missing = [rid for rid in self.wait_ids
+                           if not self.inbox[rid] or (self.tracking and not self.pan_inbox[rid])]
+                if not missing:
+                    break
+                if not rclpy.ok(context=self.context):
+                    raise ExternalShutdownException()
+                if time.monotonic() - waited_since > WAIT_LOG_PERIOD_S:
+                    self.get_logger().warning(f"frame {k} (t = {t_k:.2f} s): still waiting for cmd_vel of "
+                                              f"{', '.join(f'robot{r}' for r in missing)}")
+                    waited_since = time.monotonic()
+                self.spin_for(0.5)
+            for rid in self.sc.robot_ids:
+                q = self.inbox[rid]
+                if len(q) > 1 and rid in self.wait_ids:
+                    self.get_logger().warning(f"robot{rid} sent {len(q)} cmd_vel for frame {k}; expected one")
+                while q:  # robots not waited for: whatever arrived, in order
+                    self.world.command(rid, q.popleft(), t_k, self.pop_pan(rid) if self.tracking else None)
+            self.publish_status()
+
+    def run_realtime(self) -> None:
+        period = self.sc.timing.frame_period_s
+        n = self.n_frames()
+        k = 0
+        while k < n:
+            t_k = self.world.frame_time(k)
+            while True:
+                if not rclpy.ok(context=self.context):
+                    raise ExternalShutdownException()
+                ahead = (t_k - self.sim_now()) / self.rate
+                if ahead <= 0:
+                    break
+                self.spin_for(min(ahead, 0.05))
+            behind = int((self.sim_now() - t_k) / period)
+            if behind > 0:  # too slow to keep the frame rate: skip, do not queue up
+                self.frames_skipped += behind
+                k = min(k + behind, n - 1)
+                t_k = self.world.frame_time(k)
+            self.k = k
+            if self.step_truth(t_k):
+                break
+            self.publish_frame(t_k)
+            self.publish_status()
+            k += 1
+
+    def write_outputs(self, interrupted: bool) -> None:
+        wall = time.monotonic() - self.t_run0
+        w = self.world
+        summary = summarize(self.sc, self.log, wall_time_s=wall, reached_goal=self.reached,
+                            min_robot_distance_m=w.min_robot_distance_m,
+                            min_obstacle_clearance_m=w.min_obstacle_clearance_m, collision_events=w.collisions)
+        summary["sensing"] = w.sensing
+        lat = np.array(self.latencies_s) * 1000.0
+        stats = {
+            "mode": "lockstep" if self.lockstep else "realtime",
+            "interrupted": interrupted,
+            "startup_s": self.startup_s,
+            "frames": len(self.log.times),
+            "frames_sent": self.frames_sent,
+            "cmds_received": self.cmds_received,
+            "bad_cmds": self.bad_cmds,
+            "frames_skipped": self.frames_skipped,
+            "latency_ms": {"median": float(np.median(lat)), "p99": float(np.percentile(lat, 99)),
+                           "max": float(lat.max()), "n": int(lat.size)} if lat.size else None,
+        }
+        if not self.lockstep:
+            # Frames with no command back (not counting the last frames still in flight at the end).
+            stats["frames_unanswered"] = max(0, self.frames_sent * len(self.wait_ids) - self.cmds_received
+                                             - len(self.wait_ids))
+        self.get_logger().info(f"done at t = {summary['sim_time_s']:.2f} s ({summary['real_time_factor']:.1f} x "
+                               f"real time): reached_goal {summary['reached_goal']}, "
+                               f"collisions {summary['collisions']}")
+        if self.out_dir is None:
+            return
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        (self.out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (self.out_dir / "world_stats.json").write_text(json.dumps(stats, indent=2) + "\n")
+        self.log.save_csv(str(self.out_dir / "trajectory.csv"))
+        t, p, c = self.log.arrays()
+        np.savez(self.out_dir / "trajectory.npz", times=t, poses=p, commands=c)
+
+
+def main() -> None:
+    """Console script ``world``."""
+    from swarm_formation.nodes.common import run_node
+
+    sys.exit(run_node(WorldNode, spin=lambda node: node.run()))
+
+
+if __name__ == "__main__":
+    main()
