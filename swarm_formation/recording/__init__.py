@@ -1,0 +1,6 @@
+"""Recording and analysis: rosbag2 (MCAP) recorder, bag reading, recovery, analysis, the paper's experiments.
+
+Nothing here needs rclpy except :mod:`swarm_formation.recording.recorder` (the
+recorder process) and :mod:`swarm_formation.recording.replay` (a test and demo
+publisher); bags are written and read with ``rosbags`` alone.
+"""

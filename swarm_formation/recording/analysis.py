@@ -1,0 +1,188 @@
+"""Analysis of a recorded run, from the bag alone: the summary every tool shares, and the paper-style plots.
+
+    python scripts/analyze_bag.py BAG --out DIR
+
+What is read (topic contract, docs/ARCHITECTURE.md): the scenario from
+``/sim/scenario``; ground truth from ``/sim/ground_truth`` (times = header
+stamps); each robot's range estimates from its ``detections`` (one CYLINDER
+per robot seen, body-frame centre; times = header stamps = image stamps),
+against the ground-truth distance at the same stamp; commanded speeds from each
+``cmd_vel`` (Twist has no stamp: times = log times, i.e. receive times in sim
+time); and the last ``/sim/status`` JSON, whose ``reached_goal``,
+``wall_time_s``, ``min_robot_distance_m``, ``min_obstacle_clearance_m``,
+``collision_events`` and ``sensing`` keys (those it has) are taken as the world
+reported them: the world checks contacts at its physics step, finer than the
+recorded camera-rate ground truth. Without them they are computed from the
+recorded samples (``GoalMonitor``, sampled clearances, the recorder's wall span).
+
+Outputs: ``summary.json`` (``core.metrics.summarize``: the launcher's keys),
+``trajectory.csv``, ``paths.png``, ``distances.png``, ``ranges.png``,
+``speeds.png`` (``core.plots``: the simulator's figures).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from swarm_formation.core.metrics import GoalMonitor, TrajectoryLog, summarize
+from swarm_formation.core.scenario import Scenario
+from swarm_formation.recording.bagio import WALL_SPAN_KEY, bag_info, deserialize, iter_messages, scenario_from_bag
+from swarm_formation.recording.errors import RecordingError
+
+NS = 1_000_000_000
+_ROBOT_TOPIC = re.compile(r"^/robot(\d+)/(cmd_vel|detections)$")
+STATUS_KEYS = ("reached_goal", "wall_time_s", "min_robot_distance_m", "min_obstacle_clearance_m",
+               "collision_events", "sensing")
+
+
+@dataclass
+class RunData:
+    """What a bag says about a run; arrays in scenario robot order."""
+
+    scenario: Scenario
+    times: np.ndarray  # (N,) ground-truth stamps, s
+    poses: np.ndarray  # (N, M, 3) world frame
+    commands: dict[int, np.ndarray]  # robot id -> (K, 4) [t_log_s, vx, vy, wz]
+    detections: dict[int, list[tuple[float, int, float]]]  # observer -> [(stamp_s, target id, range_m)]
+    status: dict = field(default_factory=dict)  # the last /sim/status JSON
+    custom_data: dict = field(default_factory=dict)
+
+
+def _yaw(q) -> float:
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), q.w * q.w + q.x * q.x - q.y * q.y - q.z * q.z)
+
+
+def _stamp_s(stamp) -> float:
+    return (stamp.sec * NS + stamp.nanosec) / 1e9
+
+
+def load_run(bag: str | os.PathLike) -> RunData:
+    """Read a run's scenario, ground truth, commands, detections and status from its bag."""
+    sc = scenario_from_bag(bag)
+    info = bag_info(bag)
+    M = len(sc.robot_ids)
+    gt_t, gt_p = [], []
+    commands: dict[int, list] = {rid: [] for rid in sc.robot_ids}
+    detections: dict[int, list] = {rid: [] for rid in sc.robot_ids}
+    status: dict = {}
+    topics = ["/sim/ground_truth", "/sim/status"] + [t for t in info.topics if _ROBOT_TOPIC.match(t)]
+    for m in iter_messages(bag, topics):
+        msg = deserialize(m)
+        if m.topic == "/sim/ground_truth":
+            if len(msg.poses) != M:
+                raise RecordingError(f"{bag}: ground truth has {len(msg.poses)} poses, the scenario {M} robots")
+            gt_t.append(_stamp_s(msg.header.stamp))
+            gt_p.append([[p.position.x, p.position.y, _yaw(p.orientation)] for p in msg.poses])
+        elif m.topic == "/sim/status":
+            try:
+                doc = json.loads(msg.data)
+            except json.JSONDecodeError:
+                continue
+            if isinstance(doc, dict):
+                status.update(doc)
+        else:
+            rid, kind = _ROBOT_TOPIC.match(m.topic).groups()
+            rid = int(rid)
+            if rid not in commands:
+                continue
+            if kind == "cmd_vel":
+                commands[rid].append((m.log_time_ns / 1e9, msg.linear.x, msg.linear.y, msg.angular.z))
+            else:
+                for mk in msg.markers:
+                    if mk.ns == "robot" and mk.action == 0:
+                        detections[rid].append((_stamp_s(mk.header.stamp), int(mk.id),
+                                                math.hypot(mk.pose.position.x, mk.pose.position.y)))
+    if not gt_t:
+        raise RecordingError(f"{bag}: no /sim/ground_truth messages: nothing to analyse")
+    order = np.argsort(gt_t, kind="stable")
+    times, poses = np.asarray(gt_t)[order], np.asarray(gt_p, dtype=float)[order]
+    cmds = {rid: np.asarray(v, dtype=float).reshape(-1, 4) for rid, v in commands.items()}
+    return RunData(sc, times, poses, cmds, detections, status, info.custom_data)
+
+
+def held_commands(run: RunData) -> np.ndarray:
+    """(N, M, 3) the last command each robot had sent by each ground-truth time (zero before its first)."""
+    out = np.zeros((len(run.times), len(run.scenario.robot_ids), 3))
+    for n, rid in enumerate(run.scenario.robot_ids):
+        c = run.commands[rid]
+        if not len(c):
+            continue
+        k = np.searchsorted(c[:, 0], run.times + 1e-9, side="right") - 1
+        ok = k >= 0
+        out[ok, n] = c[k[ok], 1:]
+    return out
+
+
+def range_samples(run: RunData) -> dict[tuple[int, int], np.ndarray]:
+    """(observer, target) -> (K, 3) [stamp s, estimated range m, true range m] (truth interpolated to the stamp)."""
+    idx = {rid: n for n, rid in enumerate(run.scenario.robot_ids)}
+    out: dict[tuple[int, int], list] = {}
+    for obs, dets in run.detections.items():
+        for t_s, tgt, est in dets:
+            if tgt not in idx:
+                continue
+            d = run.poses[:, idx[tgt], :2] - run.poses[:, idx[obs], :2]
+            true = np.interp(t_s, run.times, np.hypot(d[:, 0], d[:, 1]))
+            out.setdefault((obs, tgt), []).append((t_s, est, float(true)))
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def trajectory_log(run: RunData) -> TrajectoryLog:
+    """The ground truth with the held commands, as the simulator logs a run."""
+    log = TrajectoryLog(run.scenario.robot_ids)
+    for t_s, row, cmd in zip(run.times, run.poses, held_commands(run)):
+        log.append(t_s, row, cmd)
+    return log
+
+
+def summarize_run(run: RunData) -> dict:
+    """The run's summary (``core.metrics.summarize`` keys), world-reported values preferred (module docstring)."""
+    sc = run.scenario
+    log = trajectory_log(run)
+    st = run.status
+    if "reached_goal" in st:
+        reached = bool(st["reached_goal"])
+    else:
+        monitor = GoalMonitor(sc)
+        reached = any(monitor.update(t_s, row) for t_s, row in zip(run.times, run.poses))
+    wall = st.get("wall_time_s")
+    if wall is None:
+        wall = float(run.custom_data.get(WALL_SPAN_KEY, "nan"))
+    summary = summarize(sc, log, wall_time_s=float(wall) if wall is not None and math.isfinite(wall) else 0.0,
+                        reached_goal=reached,
+                        min_robot_distance_m=st.get("min_robot_distance_m"),
+                        min_obstacle_clearance_m=st.get("min_obstacle_clearance_m") if sc.obstacles else math.inf,
+                        collision_events=st.get("collision_events"))
+    if "sensing" in st:
+        summary["sensing"] = st["sensing"]
+    return summary
+
+
+def analyze(bag: str | os.PathLike, out_dir: str | os.PathLike, plots: bool = True) -> dict:
+    """Write summary.json, trajectory.csv and the four figures of a bag into ``out_dir``; returns the summary."""
+    from swarm_formation.core import plots as P
+
+    run = load_run(bag)
+    summary = summarize_run(run)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "summary.json", "w", encoding="utf-8") as f:
+        json.dump(summary, f, indent=2)
+    log = trajectory_log(run)
+    log.save_csv(str(out / "trajectory.csv"))
+    if plots:
+        sc = run.scenario
+        P.plot_paths(sc, run.times, run.poses, str(out / "paths.png"))
+        P.plot_distances(sc, run.times, run.poses, str(out / "distances.png"))
+        P.plot_speeds(sc, run.times, log.arrays()[2], str(out / "speeds.png"))
+        samples = range_samples(run)
+        if samples:
+            P.plot_ranges(sc, samples, str(out / "ranges.png"))
+    return summary

@@ -1,0 +1,118 @@
+"""Bags of in-process simulator runs: the same topics the ROS system records, built from a ``SimResult``.
+
+So the in-process backend of ``scripts/reproduce_paper.py`` and the ROS backend
+end in the same kind of bag, analysed by the same code. What such a bag holds,
+per camera frame t_k of the run (log time = t_k, as the recorder's sim time):
+``/clock``; ``/sim/ground_truth``; per robot ``odom`` (pose in its start frame,
+twist = the command applied at t_k), ``cmd_vel`` (the command computed from
+frame k, i.e. the one applied from t_k + delay) and ``detections`` (one
+CYLINDER per robot seen, at the estimated range along the true bearing: the
+simulator logs ranges, not bearings); and at the end one ``/sim/status`` with
+the run's summary (state ``done``), which carries what a camera-rate log cannot
+(collisions and clearances checked at the physics step, ``reached_goal``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections import defaultdict
+
+import numpy as np
+
+from swarm_formation.core.geometry import relative_pose, world_to_frame
+from swarm_formation.recording.bagio import BagWriter, scenario_yaml, typestore
+
+NS = 1_000_000_000
+
+
+def make(msgtype: str, **fields):
+    """A rosbags message of ``msgtype`` with every field defaulted (zero, empty) except ``fields``."""
+    ts = typestore()
+    _, defs = ts.fielddefs[msgtype]
+    values = {}
+    for name, (kind, spec) in defs:
+        if name in fields:
+            values[name] = fields[name]
+        elif kind.name == "NAME":
+            values[name] = make(spec)
+        elif kind.name == "BASE":
+            values[name] = "" if spec[0] == "string" else (False if spec[0] == "bool" else 0)
+        elif kind.name == "ARRAY":
+            values[name] = np.zeros(spec[1], dtype=float) if spec[0][0].name == "BASE" else \
+                [make(spec[0][1]) for _ in range(spec[1])]
+        else:  # SEQUENCE
+            values[name] = np.zeros(0, dtype=float) if spec[0][0].name == "BASE" else []
+    return ts.types[msgtype](**values)
+
+
+def stamp(t_s: float):
+    """builtin_interfaces/Time of t_s seconds."""
+    total = round(t_s * NS)
+    return make("builtin_interfaces/msg/Time", sec=total // NS, nanosec=total % NS)
+
+
+def _pose(x: float, y: float, yaw: float):
+    return make("geometry_msgs/msg/Pose", position=make("geometry_msgs/msg/Point", x=float(x), y=float(y), z=0.0),
+                orientation=make("geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=math.sin(yaw / 2),
+                                 w=math.cos(yaw / 2)))
+
+
+def _twist(cmd: np.ndarray):
+    v3 = "geometry_msgs/msg/Vector3"
+    return make("geometry_msgs/msg/Twist", linear=make(v3, x=float(cmd[0]), y=float(cmd[1]), z=0.0),
+                angular=make(v3, x=0.0, y=0.0, z=float(cmd[2])))
+
+
+def _header(t_s: float, frame: str):
+    return make("std_msgs/msg/Header", stamp=stamp(t_s), frame_id=frame)
+
+
+def write_sim_bag(result, path: str | os.PathLike) -> str:
+    """Write the bag of one simulator run (see the module docstring); returns the path."""
+    ts = typestore()
+    sc = result.scenario
+    t, p, c = result.log.arrays()
+    dets = defaultdict(list)  # (observer, t) -> [(target, range)]
+    for (obs, tgt), samples in result.ranges.samples.items():
+        for t_s, est, _true in samples:
+            dets[(obs, round(t_s * NS))].append((tgt, est))
+    idx = {rid: n for n, rid in enumerate(sc.robot_ids)}
+
+    def put(topic: str, msgtype: str, t_s: float, msg) -> None:
+        writer.write(topic, msgtype, round(t_s * NS), ts.serialize_cdr(msg, msgtype))
+
+    with BagWriter(path, scenario_text=scenario_yaml(sc), fsync=False) as writer:
+        writer.set_custom_data("swarm_formation.log_time", "sim")
+        for k, t_k in enumerate(t):
+            put("/clock", "rosgraph_msgs/msg/Clock", t_k, make("rosgraph_msgs/msg/Clock", clock=stamp(t_k)))
+            put("/sim/ground_truth", "geometry_msgs/msg/PoseArray", t_k,
+                make("geometry_msgs/msg/PoseArray", header=_header(t_k, "world"),
+                     poses=[_pose(*row) for row in p[k]]))
+            for rid in sc.robot_ids:
+                n, ns = idx[rid], f"/robot{rid}"
+                odom = relative_pose(p[0, n], p[k, n])
+                put(f"{ns}/odom", "nav_msgs/msg/Odometry", t_k, make(
+                    "nav_msgs/msg/Odometry", header=_header(t_k, f"robot{rid}/odom"), child_frame_id=f"robot{rid}/base_link",
+                    pose=make("geometry_msgs/msg/PoseWithCovariance", pose=_pose(*odom)),
+                    twist=make("geometry_msgs/msg/TwistWithCovariance", twist=_twist(c[k, n]))))
+                markers = [make("visualization_msgs/msg/Marker", header=_header(t_k, f"robot{rid}/base_link"),
+                                action=3)]
+                for tgt, est in dets.get((rid, round(t_k * NS)), []):
+                    b = world_to_frame(p[k, n], p[k, idx[tgt], :2])
+                    bearing = math.atan2(b[1], b[0])
+                    r = sc.robot(tgt)
+                    markers.append(make(
+                        "visualization_msgs/msg/Marker", header=_header(t_k, f"robot{rid}/base_link"), ns="robot",
+                        id=tgt, type=3, action=0, pose=_pose(est * math.cos(bearing), est * math.sin(bearing), 0.0),
+                        scale=make("geometry_msgs/msg/Vector3", x=2 * r.radius_m, y=2 * r.radius_m,
+                                   z=r.marker_height_m)))
+                put(f"{ns}/detections", "visualization_msgs/msg/MarkerArray", t_k,
+                    make("visualization_msgs/msg/MarkerArray", markers=markers))
+                if k + 1 < len(t):
+                    put(f"{ns}/cmd_vel", "geometry_msgs/msg/Twist", t_k, _twist(c[k + 1, n]))
+        status = dict(result.summary, state="done")
+        put("/sim/status", "std_msgs/msg/String", float(t[-1]) if len(t) else 0.0,
+            make("std_msgs/msg/String", data=json.dumps(status)))
+    return str(path)
