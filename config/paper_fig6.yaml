@@ -9,7 +9,7 @@ timing:
   physics_dt_s: 0.002
   frame_rate_hz: 25
   delay_s: 0.02
-  duration_s: 80
+  duration_s: 120
   settle_time_s: 1.0
   goal_tolerance_m: 0.02
 camera:
@@ -53,7 +53,8 @@ goals:
 obstacle_height_m: 0.3
 obstacle_color: [45, 45, 45]
 obstacles:
-  - {center: [3.0, 0.45], radius_m: 0.15}
-  - {center: [3.6, 1.35], radius_m: 0.12}
-  - {center: [4.1, 0.05], radius_m: 0.15}
-  - {center: [2.7, -0.7], radius_m: 0.12}
+  # Four disks on and beside the leader's straight line to its goal (docs/PAPER_SCENARIOS.md).
+  - {center: [3.30, 0.37], radius_m: 0.15}
+  - {center: [3.76, 0.87], radius_m: 0.12}
+  - {center: [4.39, 0.89], radius_m: 0.12}
+  - {center: [4.30, -0.00], radius_m: 0.12}
