@@ -30,11 +30,11 @@ from swarm_formation.nodes.params import ESTIMATOR_PARAMS, EstimatorConfig, decl
 def make_estimator(cfg: EstimatorConfig, camera=None):
     """The core DepthEstimator of this robot's a priori knowledge (``camera``: a PinholeCamera override)."""
     from swarm_formation.core.camera import PinholeCamera
-    from swarm_formation.core.estimator import DepthEstimator
+    from swarm_formation.core.estimator import DepthEstimator, MarkerModel
 
     cam = camera or PinholeCamera.from_spec(cfg.camera)
-    return DepthEstimator(cam, cfg.camera.mount_height_m, list(cfg.robots), cfg.obstacle_height_m,
-                          cfg.obstacle_color_bgr)
+    markers = [MarkerModel(r.id, r.color_bgr, r.marker_height_m, r.radius_m) for r in cfg.robots]
+    return DepthEstimator(cam, cfg.camera.mount_height_m, markers, cfg.obstacle_color_bgr, cfg.obstacle_height_m)
 
 
 class DepthEstimatorNode(Node):

@@ -51,7 +51,7 @@ from swarm_formation.core.metrics import GoalMonitor, TrajectoryLog, goal_errors
 from swarm_formation.core.scenario import Scenario, load_scenario
 from swarm_formation.core.world import World
 from swarm_formation.nodes import conversions as cv
-from swarm_formation.nodes.common import convert, publisher_qos, subscription_qos
+from swarm_formation.nodes.common import convert, lockstep_qos, publisher_qos, subscription_qos
 from swarm_formation.nodes.params import declare
 
 WORLD_PARAMS = {
@@ -122,7 +122,8 @@ class WorldNode(Node):
 
         pq = publisher_qos(self.lockstep)
         self.clock_pub = self.create_publisher(Clock, "/clock", 10)
-        self.truth_pub = self.create_publisher(PoseArray, "/sim/ground_truth", 10)
+        # Transient local with the whole run as history: an analysis node that joins late still gets every sample.
+        self.truth_pub = self.create_publisher(PoseArray, "/sim/ground_truth", lockstep_qos(min(self.n_frames(), 5000)))
         self.status_pub = self.create_publisher(String, "/sim/status", 10)
         self.pubs: dict[int, dict] = {}
         self.inbox: dict[int, deque] = {}

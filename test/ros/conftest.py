@@ -1,0 +1,131 @@
+"""Integration tests that start real ROS 2 processes (skipped without rclpy).
+
+Every test gets its own random ROS_DOMAIN_ID (100..200) and localhost-only
+discovery; scenarios are short variants of config/paper_fig5.yaml.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+try:
+    import rclpy  # noqa: F401
+
+    HAVE_RCLPY = True
+except ImportError:  # pragma: no cover - depends on the environment
+    HAVE_RCLPY = False
+SKIP_REASON = "rclpy is not importable: the ROS integration tests need ROS 2 Jazzy (pip install -e '.[ros]')"
+
+
+def pytest_collection_modifyitems(config, items):
+    if HAVE_RCLPY:
+        return
+    here = Path(__file__).parent
+    for item in items:
+        if here in Path(str(item.fspath)).parents:
+            item.add_marker(pytest.mark.skip(reason=SKIP_REASON))
+
+REPO = Path(__file__).resolve().parents[2]
+FIG5 = REPO / "config" / "paper_fig5.yaml"
+RUN_SWARM = REPO / "scripts" / "run_swarm.py"
+HANG_GUARD_S = 120  # only against hangs; no test passes or fails on wall time
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
+_used_domains: set[int] = set()
+
+
+def sensing_mode() -> str:
+    """Camera sensing once the core estimator exists, ideal geometry before."""
+    try:
+        import swarm_formation.core.estimator  # noqa: F401
+    except ImportError:
+        return "ideal"
+    return "camera"
+
+
+@pytest.fixture
+def domain_id() -> int:
+    while True:
+        d = random.randint(100, 200)
+        if d not in _used_domains:
+            _used_domains.add(d)
+            return d
+
+
+def short_fig5(tmp_path: Path, *, name: str = "short", duration_s: float = 12.0, shift=(0.4, 0.15),
+               **top) -> Path:
+    """Fig. 5 with goals ``shift`` (m) from the starts: a few seconds to the goal."""
+    d = yaml.safe_load(FIG5.read_text())
+    d["name"] = name
+    d["sensing"] = {"mode": sensing_mode()}
+    d["timing"]["duration_s"] = duration_s
+    starts = {r["id"]: r["start"] for r in d["robots"]}
+    d["goals"] = {"leader": [starts[1][0] + shift[0], starts[1][1] + shift[1]],
+                  "first_follower": [starts[2][0] + shift[0], starts[2][1] + shift[1]]}
+    d.update(top)
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(d))
+    return path
+
+
+class Launch:
+    """A run_swarm.py process whose output is collected line by line."""
+
+    def __init__(self, *args: str) -> None:
+        self.lines: list[str] = []
+        self.proc = subprocess.Popen([sys.executable, str(RUN_SWARM), *args], stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True, cwd=str(REPO), start_new_session=True)
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    @property
+    def output(self) -> str:
+        return "\n".join(self.lines)
+
+    def wait_for_line(self, text: str, timeout_s: float = HANG_GUARD_S) -> str:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for line in list(self.lines):
+                if text in line:
+                    return line
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        raise AssertionError(f"no line with {text!r}; output:\n{self.output}")
+
+    def wait(self, timeout_s: float = HANG_GUARD_S) -> int:
+        try:
+            code = self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            raise AssertionError(f"run_swarm.py hung; output:\n{self.output}") from None
+        self.thread.join(timeout=5)
+        return code
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie is dead for our purposes
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] != "Z"
+    except OSError:
+        return False
+    return True

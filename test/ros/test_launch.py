@@ -1,0 +1,190 @@
+"""Real-process runs of the ROS system through scripts/run_swarm.py."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy", reason="the ROS integration tests need rclpy (ROS 2 Jazzy)")
+
+from conftest import Launch, pid_alive, short_fig5  # noqa: E402
+
+from swarm_formation.core.metrics import constraint_distances, goal_errors  # noqa: E402
+from swarm_formation.core.scenario import load_scenario  # noqa: E402
+
+STANDARD_TOPICS = {"/clock", "/rosout", "/parameter_events"}
+
+
+def _trajectory(out):
+    d = np.load(out / "trajectory.npz")
+    return d["times"], d["poses"]
+
+
+class GroundTruthListener:
+    """A test node on the run's domain that records /sim/ground_truth."""
+
+    def __init__(self, domain_id: int) -> None:
+        from geometry_msgs.msg import PoseArray
+        from swarm_formation.nodes.common import lockstep_qos
+
+        from swarm_formation.nodes.conversions import from_stamp, pose_array_to_poses
+
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = rclpy.create_node("test_listener", context=self.ctx)
+        self.samples: list[tuple[float, np.ndarray]] = []
+        self.node.create_subscription(
+            PoseArray, "/sim/ground_truth",
+            lambda m: self.samples.append((from_stamp(m.header.stamp), pose_array_to_poses(m))), lockstep_qos(5000))
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.stop = False
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        while not self.stop and self.ctx.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        self.stop = True
+        self.thread.join(timeout=5)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def test_lockstep_reaches_goal_with_constraints_kept(tmp_path, domain_id):
+    scenario = short_fig5(tmp_path)
+    sc = load_scenario(scenario)
+    listener = GroundTruthListener(domain_id)
+    try:
+        run = Launch("--config", str(scenario), "--out", str(tmp_path / "out"), "--domain-id", str(domain_id))
+        code = run.wait()
+    finally:
+        listener.close()
+    assert code == 0, run.output
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["reached_goal"] and summary["collisions"] == 0
+    assert len(listener.samples) > 10, "no /sim/ground_truth received"
+    times = np.array([t for t, _ in listener.samples])
+    poses = np.stack([p for _, p in listener.samples])
+    assert np.all(np.diff(times) > 0)
+    last = goal_errors(sc, poses[-1])
+    assert last["max"] <= sc.timing.goal_tolerance_m
+    for key, d in constraint_distances(sc, poses).items():
+        assert np.max(np.abs(d - 1.0)) < 0.1, f"constraint {key} broken: max error {np.max(np.abs(d - 1.0)):.3f} m"
+
+
+def test_same_seed_twice_identical_and_equal_to_in_process_simulator(tmp_path, domain_id):
+    from swarm_formation.core.simulator import simulate
+
+    scenario = short_fig5(tmp_path, duration_s=4.0)
+    outs = []
+    for n in range(2):
+        out = tmp_path / f"out{n}"
+        run = Launch("--config", str(scenario), "--out", str(out), "--domain-id", str(domain_id))
+        code = run.wait()
+        assert code in (0, 1) and "node died" not in run.output, run.output
+        outs.append(_trajectory(out))
+    (t0, p0), (t1, p1) = outs
+    np.testing.assert_array_equal(t0, t1)
+    np.testing.assert_array_equal(p0, p1)
+    ref = simulate(load_scenario(scenario))
+    t_ref, p_ref, _ = ref.log.arrays()
+    np.testing.assert_allclose(t0, t_ref, atol=1e-12)
+    np.testing.assert_allclose(p0, p_ref, atol=1e-9)
+
+
+def test_graph_isolation_then_sigint_stops_everything(tmp_path, domain_id):
+    scenario = short_fig5(tmp_path, duration_s=600.0, shift=(40.0, 0.0))
+    out = tmp_path / "out"
+    run = Launch("--config", str(scenario), "--out", str(out), "--domain-id", str(domain_id))
+    run.wait_for_line("all nodes matched")
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    node = rclpy.create_node("test_graph", context=ctx)
+    try:
+        robot_nodes = {}
+        for _ in range(100):  # discovery of the others' endpoints takes a moment
+            names = [(n, ns) for n, ns in node.get_node_names_and_namespaces() if ns.startswith("/robot")]
+            robot_nodes = {(n, ns): (node.get_subscriber_names_and_types_by_node(n, ns),
+                                     node.get_publisher_names_and_types_by_node(n, ns)) for n, ns in names}
+            if len(robot_nodes) >= 4 and all(subs and pubs for subs, pubs in robot_nodes.values()):
+                break
+            threading.Event().wait(0.1)
+        assert len(robot_nodes) >= 4, f"robot nodes seen: {list(robot_nodes)}"
+        for (name, ns), (subs, pubs) in robot_nodes.items():
+            for topic, _ in subs:
+                assert topic.startswith(ns + "/") or topic in STANDARD_TOPICS, f"{ns}/{name} subscribes {topic}"
+            for topic, _ in pubs:
+                assert topic.startswith(ns + "/") or topic in STANDARD_TOPICS, f"{ns}/{name} publishes {topic}"
+        for topic, _ in node.get_topic_names_and_types():
+            if topic in STANDARD_TOPICS:
+                continue
+            infos = node.get_publishers_info_by_topic(topic) + node.get_subscriptions_info_by_topic(topic)
+            robots = {i.node_namespace for i in infos if i.node_namespace.startswith("/robot")}
+            assert len(robots) <= 1, f"{topic} connects robots {sorted(robots)}"
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+    run.proc.send_signal(signal.SIGINT)
+    code = run.wait()
+    assert code == 128 + signal.SIGINT, run.output
+    assert "interrupted by SIGINT" in run.output
+    info = json.loads((out / "launcher.json").read_text())
+    pids = [p["pid"] for p in info["processes"].values()]
+    assert len(pids) == 9
+    assert not [p for p in pids if pid_alive(p)], "orphaned node processes"
+
+
+def test_killing_a_node_is_reported(tmp_path, domain_id):
+    scenario = short_fig5(tmp_path, duration_s=600.0, shift=(40.0, 0.0))
+    out = tmp_path / "out"
+    run = Launch("--config", str(scenario), "--out", str(out), "--domain-id", str(domain_id))
+    line = run.wait_for_line("[launcher] started")
+    run.wait_for_line("all nodes matched")
+    pid = int(line.split("robot2/controller (")[1].split(")")[0])
+    os.kill(pid, signal.SIGKILL)
+    code = run.wait()
+    assert code == 1, run.output
+    assert "node died: robot2/controller" in run.output
+    info = json.loads((out / "launcher.json").read_text())
+    assert not [p["pid"] for p in info["processes"].values() if pid_alive(p["pid"])]
+
+
+def test_realtime_completes(tmp_path, domain_id):
+    scenario = short_fig5(tmp_path, duration_s=6.0)
+    out = tmp_path / "out"
+    run = Launch("--config", str(scenario), "--out", str(out), "--domain-id", str(domain_id), "--realtime")
+    code = run.wait()
+    assert code in (0, 1) and "node died" not in run.output, run.output
+    summary = json.loads((out / "summary.json").read_text())
+    stats = json.loads((out / "world_stats.json").read_text())
+    assert stats["mode"] == "realtime" and summary["sim_time_s"] > 1.0
+    assert stats["latency_ms"] is not None and stats["cmds_received"] > 0
+
+
+def test_two_runs_at_once_do_not_disturb_each_other(tmp_path, domain_id):
+    scenario = short_fig5(tmp_path, duration_s=4.0)
+    other = domain_id + 1 if domain_id < 200 else domain_id - 1
+    runs = [Launch("--config", str(scenario), "--out", str(tmp_path / f"out{d}"), "--domain-id", str(d))
+            for d in (domain_id, other)]
+    codes = [r.wait() for r in runs]
+    for r, c in zip(runs, codes):
+        assert c in (0, 1) and "node died" not in r.output, r.output
+    (t0, p0), (t1, p1) = (_trajectory(tmp_path / f"out{d}") for d in (domain_id, other))
+    np.testing.assert_array_equal(p0, p1)  # lock-step: neither saw the other's traffic
+
+
+def test_bad_scenario_exits_2_with_one_line(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("robots: 3\n")
+    run = Launch("--config", str(bad))
+    assert run.wait() == 2
+    assert run.output.startswith("error: ") and str(bad) in run.output and len(run.lines) == 1
