@@ -40,6 +40,10 @@ setup(
     entry_points={
         "console_scripts": [
             "swarm_sim = swarm_formation.sim:main",
+            "world = swarm_formation.nodes.world:main",
+            "depth_estimator = swarm_formation.nodes.depth_estimator:main",
+            "controller = swarm_formation.nodes.controller:main",
+            "run_swarm = swarm_formation.launcher.run:main",
         ],
     },
 )

@@ -164,6 +164,7 @@ class WorldNode(Node):
         self.cmds_received = 0
         self.frames_skipped = 0
         self.bad_cmds = 0
+        self.answered = 0
         mode = "lock-step" if self.lockstep else f"real time x{self.rate:g}"
         self.get_logger().info(f"scenario {sc.name!r}: {len(ids)} robots, {self.world.sensing} sensing, {mode}, "
                                f"duration {sc.timing.duration_s:g} s, seed {sc.seed}")
@@ -173,15 +174,19 @@ class WorldNode(Node):
     def on_pan(self, rid: int, msg: JointState) -> None:
         yaw = convert(self, f"/robot{rid}/camera/pan_command", cv.msg_to_pan, msg)
         if self.lockstep or yaw is not None:
-            self.pan_inbox[rid].append(yaw)  # lock-step: a bad set-point still answers its frame (pan kept)
+            # lock-step: a bad set-point still answers its frame (pan kept)
+            self.pan_inbox[rid].append((yaw, cv.from_stamp(msg.header.stamp)))
 
-    def pop_pan(self, rid: int) -> float | None:
+    def pop_pan(self, rid: int) -> tuple[float | None, float | None]:
+        """(set-point, frame stamp) of the robot's next (lock-step) or newest (real time) pan command."""
         q = self.pan_inbox[rid]
+        if not q:
+            return None, None
         if self.lockstep:
-            return q.popleft() if q else None
-        yaw = q[-1] if q else None  # real time: the newest set-point
+            return q.popleft()
+        item = q[-1]
         q.clear()
-        return yaw
+        return item
 
     def on_cmd(self, rid: int, msg: Twist) -> None:
         cmd = convert(self, f"/robot{rid}/cmd_vel", cv.twist_to_cmd, msg)
@@ -191,15 +196,21 @@ class WorldNode(Node):
             # A bad command still answers its frame (as zero): the frame must not wait forever.
             self.inbox[rid].append(np.zeros(3) if cmd is None else cmd)
             return
-        stamp = None
-        if self.awaiting[rid]:
-            stamp, sent = self.awaiting[rid].popleft()
-            self.latencies_s.append(time.monotonic() - sent)
+        # The frame this command answers: the stamp of the pan command sent just before it
+        # (tracking), else the oldest frame of this robot not yet answered.
+        yaw, stamp = self.pop_pan(rid) if self.tracking else (None, None)
+        sent = self.awaiting[rid]
+        if stamp is not None:
+            while sent and sent[0][0] < stamp - 1e-9:
+                sent.popleft()
+        if sent:
+            stamp, wall = sent.popleft()
+            self.latencies_s.append(time.monotonic() - wall)
+            self.answered += 1
         if cmd is None:
             return
-        now = self.sim_now()
-        self.world.advance(max(now, self.world.t_s))
-        self.world.command(rid, cmd, stamp if stamp is not None else self.world.t_s, self.pop_pan(rid))
+        self.world.advance(max(self.sim_now(), self.world.t_s))
+        self.world.command(rid, cmd, stamp if stamp is not None else self.world.t_s, yaw)
 
     # ------------------------------------------------------------------ helpers
 
@@ -290,7 +301,7 @@ class WorldNode(Node):
                                                        self.sc.obstacle_height_m))
             if not self.lockstep:
                 self.awaiting[rid].append((t_k, wall))
-                while len(self.awaiting[rid]) > 10:  # never answered: dropped on the way
+                while len(self.awaiting[rid]) > 50:  # never answered: dropped on the way
                     self.awaiting[rid].popleft()
         self.frames_sent += 1
 
@@ -355,7 +366,7 @@ class WorldNode(Node):
                 if len(q) > 1 and rid in self.wait_ids:
                     self.get_logger().warning(f"robot{rid} sent {len(q)} cmd_vel for frame {k}; expected one")
                 while q:  # robots not waited for: whatever arrived, in order
-                    self.world.command(rid, q.popleft(), t_k, self.pop_pan(rid) if self.tracking else None)
+                    self.world.command(rid, q.popleft(), t_k, self.pop_pan(rid)[0])
             self.publish_status()
 
     def run_realtime(self) -> None:
@@ -405,7 +416,7 @@ class WorldNode(Node):
         }
         if not self.lockstep:
             # Frames with no command back (not counting the last frames still in flight at the end).
-            stats["frames_unanswered"] = max(0, self.frames_sent * len(self.wait_ids) - self.cmds_received
+            stats["frames_unanswered"] = max(0, self.frames_sent * len(self.wait_ids) - self.answered
                                              - len(self.wait_ids))
         self.get_logger().info(f"done at t = {summary['sim_time_s']:.2f} s ({summary['real_time_factor']:.1f} x "
                                f"real time): reached_goal {summary['reached_goal']}, "

@@ -1,0 +1,87 @@
+#!/usr/bin/env python3
+"""Benchmark of the ROS system, every node its own process (prints; never fails).
+
+    python scripts/bench_ros.py [--duration 10] [--sizes 4,8,16] [--realtime-duration 10] [--skip-realtime]
+
+- lock-step speed against real time: Fig. 6 (M = 4) and generated strip
+  formations of M = 8 and 16 (``swarm_formation.launcher.formations``);
+- start-up time: launcher start until the world has matched every node;
+- real time, Fig. 6: latency from frame capture (publication) to the arrival of
+  the cmd_vel computed from it, median and p99, and frames left unanswered or
+  skipped.
+
+Each run goes through scripts/run_swarm.py with its own free ROS domain id; the
+numbers come from the run's summary.json, world_stats.json and launcher.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from swarm_formation.launcher.formations import write_strip_formation  # noqa: E402
+
+
+def run(config: Path, out: Path, duration: float, *extra: str) -> dict:
+    cmd = [sys.executable, str(REPO / "scripts" / "run_swarm.py"), "--config", str(config), "--out", str(out),
+           "--duration", str(duration), *extra]
+    proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=str(REPO))
+    res = {"exit": proc.returncode}
+    for name in ("summary", "world_stats", "launcher"):
+        path = out / f"{name}.json"
+        res[name] = json.loads(path.read_text()) if path.exists() else None
+    if res["summary"] is None:
+        print(proc.stdout[-3000:])
+    return res
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--duration", type=float, default=10.0, help="sim seconds per lock-step run")
+    ap.add_argument("--sizes", default="4,8,16", help="formation sizes (4 = Fig. 6)")
+    ap.add_argument("--realtime-duration", type=float, default=10.0)
+    ap.add_argument("--skip-realtime", action="store_true")
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="bench_ros_"))
+    print(f"outputs in {tmp}")
+    print(f"{'scenario':<12} {'M':>3} {'processes':>9} {'sim s':>6} {'wall s':>7} {'x real time':>12} "
+          f"{'start-up s':>11}")
+    for m in [int(x) for x in args.sizes.split(",")]:
+        if m == 4:
+            config, name = REPO / "config" / "paper_fig6.yaml", "paper_fig6"
+        else:
+            config = write_strip_formation(REPO / "config" / "paper_fig5.yaml", m, tmp / f"strip_m{m}.yaml")
+            name = f"strip_m{m}"
+        r = run(config, tmp / f"lockstep_{name}", args.duration)
+        s, lj = r["summary"], r["launcher"] or {}
+        if s is None:
+            print(f"{name:<12} {m:>3} run failed (exit {r['exit']})")
+            continue
+        n_proc = len(lj.get("processes", {}))
+        startup = lj.get("startup_s")
+        print(f"{name:<12} {m:>3} {n_proc:>9} {s['sim_time_s']:>6.1f} {s['wall_time_s']:>7.2f} "
+              f"{s['real_time_factor']:>12.2f} {startup if startup is None else round(startup, 2):>11}")
+    if not args.skip_realtime:
+        r = run(REPO / "config" / "paper_fig6.yaml", tmp / "realtime_fig6", args.realtime_duration, "--realtime")
+        st = r["world_stats"]
+        if st is None:
+            print(f"real time run failed (exit {r['exit']})")
+            return 0
+        lat = st["latency_ms"] or {}
+        print(f"real time, paper_fig6, M = 4, {r['summary']['sim_time_s']:.1f} s: capture -> cmd_vel latency "
+              f"median {lat.get('median', float('nan')):.2f} ms, p99 {lat.get('p99', float('nan')):.2f} ms, "
+              f"max {lat.get('max', float('nan')):.2f} ms over {lat.get('n', 0)} commands; frames sent "
+              f"{st['frames_sent']} x 4 robots, unanswered {st.get('frames_unanswered')}, "
+              f"skipped by the world {st['frames_skipped']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
