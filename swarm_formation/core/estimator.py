@@ -45,8 +45,8 @@ HUE_TOLERANCE_DEG = 6.0  # half the scenario's minimum hue separation of identit
 ROBOT_CHROMA_FRACTION = 0.35  # a pixel is a robot's if its chroma is at least this part of the marker's
 OBSTACLE_VALUE_MARGIN = 40.0  # obstacle pixels are at most this much brighter than the obstacle colour
 EDGE_CONTRAST = 60.0  # L1 (sum over B, G, R) step that marks a silhouette's top or bottom edge
-CENTRE_COLUMNS = 5  # columns around the centre bearing whose heights are fitted (averages resampling error)
-_CENTRE_OFFSETS = np.arange(CENTRE_COLUMNS) - CENTRE_COLUMNS // 2
+FIT_COLUMNS = 5  # adjacent columns whose heights are fitted by a line (averages resampling error and noise)
+_FIT_STEPS = np.arange(FIT_COLUMNS)
 _BACKGROUND, _INVALID = -1, -2
 
 
@@ -118,6 +118,7 @@ class DepthEstimator:
         if camera.has_distortion:
             m1, m2, valid = camera.undistortion_maps
             self._maps: tuple[np.ndarray, np.ndarray] | None = (m1, m2)
+            self._row_maps = (m1[self._row:self._row + 1].copy(), m2[self._row:self._row + 1].copy())
             self._valid_row = valid[self._row]
             # Per canvas column: the rows the distorted image sees (a scan stops there).
             any_valid = valid.any(axis=0)
@@ -148,26 +149,37 @@ class DepthEstimator:
         stamp_s : capture time, copied into the detections (s).
         """
         self._check(image)
-        canvas = image if self._maps is None else cv2.remap(image, *self._maps, cv2.INTER_LINEAR)
-        runs = self._runs(canvas[self._row])
+        runs = self._runs(self._horizon_row(image))
         if not runs:
             return []
-        # Heights are measured in each run's innermost columns (depth order and one-sided fits)
-        # and in CENTRE_COLUMNS columns around the centre bearing (the full fit).
-        lo = np.array([run.first + 1 for run in runs])
-        hi = np.array([run.last - 1 for run in runs])
-        centre = np.array([self._centre_column(run) for run in runs])
-        near = np.rint(np.clip(centre, lo, hi))[:, None] + _CENTRE_OFFSETS[None, :]
-        cols = np.concatenate([lo[:, None], hi[:, None], np.clip(near, lo[:, None], hi[:, None])], axis=1)
-        cols = cols.astype(np.int64)
-        y_top, y_bot = self._edges_vertical(canvas, cols.ravel())
-        h = (y_bot - y_top).reshape(cols.shape)
-        h_centre = _line_fit_at(cols[:, 2:] - centre[:, None], h[:, 2:])
-        self._resolve_occlusions(runs, h)
-        out = []
+        # Heights are measured, FIT_COLUMNS at a time, around the centre bearing (the full fit)
+        # and next to each side that is not free (depth order and one-sided fits).
+        groups: list[tuple[int, str, np.ndarray, float]] = []  # run, 'C' | 'L' | 'R', columns, where
         for n, run in enumerate(runs):
-            det = self._detect(run, float(centre[n]), float(h_centre[n]), h[n, :2], cols[n, :2],
-                               camera_yaw_body_rad, stamp_s)
+            lo, hi = run.first + 1, run.last - 1
+            touch_l = n > 0 and run.first - runs[n - 1].last <= 3
+            touch_r = n + 1 < len(runs) and runs[n + 1].first - run.last <= 3
+            if not run.left_free:
+                groups.append((n, "L", np.clip(lo + _FIT_STEPS, lo, hi), float(min(lo + FIT_COLUMNS // 2, hi))))
+            if not run.right_free:
+                groups.append((n, "R", np.clip(hi - _FIT_STEPS, lo, hi), float(max(hi - FIT_COLUMNS // 2, lo))))
+            if (run.left_free or touch_l) and (run.right_free or touch_r):
+                uc = self._centre_column(run)
+                near = np.clip(int(round(min(max(uc, lo), hi))) + _FIT_STEPS - FIT_COLUMNS // 2, lo, hi)
+                groups.append((n, "C", near, uc))
+        if not groups:
+            return []
+        cols = np.stack([g[2] for g in groups])
+        y_top, y_bot = self._edges_vertical(image, cols.ravel())
+        where = np.array([g[3] for g in groups])
+        fits = _line_fit_at(cols - where[:, None], (y_bot - y_top).reshape(cols.shape))
+        heights: list[dict[str, tuple[float, float]]] = [{} for _ in runs]
+        for (n, kind, _, x), h in zip(groups, fits.tolist()):
+            heights[n][kind] = (x, h)
+        self._resolve_occlusions(runs, heights)
+        out = []
+        for run, h in zip(runs, heights):
+            det = self._detect(run, h, camera_yaw_body_rad, stamp_s)
             if det is not None:
                 out.append(det)
         return out
@@ -229,14 +241,14 @@ class DepthEstimator:
         return [_Run(*args) for args in zip(cls[a].tolist(), a.tolist(), b.tolist(), u_left.tolist(),
                                             u_right.tolist(), left_free.tolist(), right_free.tolist())]
 
-    def _resolve_occlusions(self, runs: list[_Run], h: np.ndarray) -> None:
+    def _resolve_occlusions(self, runs: list[_Run], heights: list[dict[str, tuple[float, float]]]) -> None:
         """Where two runs touch, the nearer object's side is free and the farther one's hidden."""
         for n, (left, right) in enumerate(zip(runs[:-1], runs[1:])):
             if right.first - left.last > 3:
                 continue  # background between them: both sides were classified from it
-            z_left = self._heights[left.cls] / h[n, 1]
-            z_right = self._heights[right.cls] / h[n + 1, 0]
-            left.right_free = bool(z_left < z_right)  # NaN (cut) compares False: hidden
+            z_left = self._heights[left.cls] / heights[n]["R"][1]
+            z_right = self._heights[right.cls] / heights[n + 1]["L"][1]
+            left.right_free = bool(z_left < z_right)  # NaN (an edge out of the image) compares False: hidden
             right.left_free = bool(z_right < z_left)
 
     # ------------------------------------------------------------------ columns
@@ -247,12 +259,23 @@ class DepthEstimator:
         br = self.camera.bearing_of_column(run.u_right + self._u0)
         return float(self.camera.column_of_bearing(0.5 * (bl + br))) - self._u0
 
-    def _edges_vertical(self, canvas: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _horizon_row(self, image: np.ndarray) -> np.ndarray:
+        """The canvas's horizon row (Wc, 3) uint8: undistorted when the lens distorts."""
+        if self._maps is None:
+            return image[self._row]
+        return cv2.remap(image, *self._row_maps, cv2.INTER_LINEAR)[0]
+
+    def _edges_vertical(self, image: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sub-pixel top and bottom (canvas rows) of the object crossing the horizon in each column.
 
         NaN where the edge is not inside the seen part of the image.
         """
-        strip = canvas.take(cols, axis=1).astype(np.int16)  # (Hc, n, 3)
+        if self._maps is None:
+            strip = image.take(cols, axis=1)
+        else:  # undistort only these columns
+            m1, m2 = (np.ascontiguousarray(m.take(cols, axis=1)) for m in self._maps)
+            strip = cv2.remap(image, m1, m2, cv2.INTER_LINEAR)
+        strip = strip.astype(np.int16)  # (Hc, n, 3)
         r0 = self._row
         diff = strip - strip[r0]
         np.abs(diff, out=diff)
@@ -288,18 +311,18 @@ class DepthEstimator:
 
     # ------------------------------------------------------------------ geometry
 
-    def _detect(self, run: _Run, uc: float, h_c: float, h_inner: np.ndarray, cols_inner: np.ndarray,
-                cam_yaw: float, stamp: float) -> Detection | None:
+    def _detect(self, run: _Run, heights: dict[str, tuple[float, float]], cam_yaw: float,
+                stamp: float) -> Detection | None:
         """The detection of one run, or None when its view cannot give a right range.
 
-        ``uc`` and ``h_c`` are the centre column and the height there (px); ``h_inner`` (2,) the
-        heights in the innermost columns ``cols_inner`` (2,) next to the left and right sides.
+        ``heights`` maps 'C' (centre), 'L', 'R' (next to a hidden side) to (canvas column, height px).
         """
         cam, u0 = self.camera, self._u0
         height = self._heights[run.cls]
         is_robot = run.cls < self._n_markers
         if run.left_free and run.right_free:
-            if not np.isfinite(h_c) or h_c <= 0:
+            uc, h_c = heights["C"]
+            if not h_c > 0:  # NaN: the top or bottom left the image
                 return None
             bearing = float(cam.bearing_of_column(uc + u0))
             near = cam.fy * height / h_c / math.cos(bearing)  # planar distance to the near side
@@ -311,16 +334,15 @@ class DepthEstimator:
                 radius = near * sin_a / (1.0 - sin_a)  # sin(alpha) = R / (near + R)
             rng = near + radius
         elif is_robot and (run.left_free or run.right_free):
-            # One free side: the tangent line on that side and the near-side point of the innermost
-            # visible column (next to the hidden side) fix the centre, given the known radius.
+            # One free side: the tangent line on that side and the near-side point measured next to
+            # the hidden side fix the centre, given the known radius.
             radius = self.markers[run.cls].radius_m
-            side_u = run.u_left if run.left_free else run.u_right
-            k = 1 if run.left_free else 0
-            if not np.isfinite(h_inner[k]) or h_inner[k] <= 0:
+            u_m, h_m = heights["R" if run.left_free else "L"]
+            if not h_m > 0:
                 return None
-            theta_m = float(cam.bearing_of_column(cols_inner[k] + u0))
-            s_m = cam.fy * height / h_inner[k] / math.cos(theta_m)
-            theta_e = float(cam.bearing_of_column(side_u + u0))
+            theta_m = float(cam.bearing_of_column(u_m + u0))
+            s_m = cam.fy * height / h_m / math.cos(theta_m)
+            theta_e = float(cam.bearing_of_column((run.u_left if run.left_free else run.u_right) + u0))
             centre = _tangent_circle(theta_e, theta_m, s_m, radius, inward=-1.0 if run.left_free else 1.0)
             if centre is None:
                 return None
