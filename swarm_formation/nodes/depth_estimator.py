@@ -104,6 +104,9 @@ class DepthEstimatorNode(Node):
                     # Still answer: the controller (and the lock-step world) expects one message per frame.
                     self.get_logger().warning(f"camera/image_raw: {exc}; answered with no detections",
                                               throttle_duration_sec=2.0)
+                except Exception as exc:  # noqa: BLE001 - a core bug on one frame must not stop the robot
+                    self.get_logger().error(f"camera/image_raw: estimator failed ({type(exc).__name__}: {exc}); "
+                                            "answered with no detections", throttle_duration_sec=2.0)
             self.pub.publish(cv.detections_to_msg(dets, stamp_s, self.frame_id, self.heights,
                                                   self.cfg.obstacle_height_m))
 
