@@ -151,6 +151,13 @@ class Renderer:
             params.append((i0, u_left, u_right, dist, bearing, body.radius_m, body.height_m, *body.color))
         if not spans:
             return
+        # Painter's levels: an object goes one level above every farther object it shares a column
+        # with; drawing level by level keeps the order where it matters.
+        level = [0] * len(spans)
+        for n, (i0, i1, _) in enumerate(spans):
+            level[n] = 1 + max((level[m] for m in range(n) if spans[m][0] <= i1 and i0 <= spans[m][1]), default=-1)
+        order = sorted(range(len(spans)), key=lambda n: level[n])  # stable: painter's order within a level
+        spans, params, level = [spans[n] for n in order], [params[n] for n in order], [level[n] for n in order]
         counts = [i1 - i0 + 1 for i0, i1, _ in spans]
         starts = np.cumsum([0] + counts).tolist()
         per_col = np.repeat(np.array(params), counts, axis=0)
@@ -173,16 +180,22 @@ class Renderer:
         j_top = np.floor(y_top + 0.5).astype(np.int64)
         j_bot = np.ceil(y_bot - 0.5).astype(np.int64)
         edge = h_cov < 1.0 - 1e-6  # the columns cut by a silhouette's side: partial in every row
-        # The partial pixels of every column, grouped by column (hence by object): the top and
-        # bottom pixel of an inner column, every row of an edge column.
-        top_ok = (j_top >= 0) & (j_top < hgt)
-        bot_ok = (j_bot >= 0) & (j_bot < hgt) & (j_bot != j_top)
-        lo, hi = np.maximum(j_top, 0), np.minimum(j_bot, hgt - 1)
-        n_part = np.where(edge, np.maximum(hi - lo + 1, 0), top_ok.astype(np.int64) + bot_ok)
+        # Per object, rows m0..m1 are covered in every inner column: a plain fill. The rest of each
+        # column (one run from its top edge, one to its bottom edge; all of an edge column) is
+        # blended with its exact coverage.
+        big, first = np.int64(1 << 40), starts[:-1]
+        t_hi = np.maximum.reduceat(np.where(edge, -big, j_top), first)
+        b_lo = np.minimum.reduceat(np.where(edge, big, j_bot), first)
+        t_hi_c, b_lo_c = np.repeat(t_hi, counts), np.repeat(b_lo, counts)
+        split = ~edge & (t_hi_c + 2 <= b_lo_c)
+        lo1, hi1 = np.maximum(j_top, 0), np.minimum(np.where(split, t_hi_c, j_bot), hgt - 1)
+        lo2, hi2 = np.maximum(b_lo_c, 0), np.minimum(j_bot, hgt - 1)
+        n1 = np.maximum(hi1 - lo1 + 1, 0)
+        n_part = n1 + np.where(split, np.maximum(hi2 - lo2 + 1, 0), 0)
         first_part = np.cumsum(n_part) - n_part
         q = np.repeat(np.arange(len(u)), n_part)
         t = np.arange(len(q)) - first_part[q]
-        row = np.where(edge[q], lo[q] + t, np.where((t == 0) & top_ok[q], j_top[q], j_bot[q]))
+        row = np.where(t < n1[q], lo1[q] + t, lo2[q] + t - n1[q])
         rowf = row.astype(np.float32)
         cover = np.minimum(np.maximum(np.minimum(rowf + 0.5, y_bot[q]) - np.maximum(rowf - 0.5, y_top[q]), 0.0), 1.0)
         cover *= h_cov[q]
@@ -190,31 +203,24 @@ class Renderer:
         paint = cover[:, None] * colors[q] + 0.5
         pix = row * wid + u.astype(np.int64)[q]
         part_at = np.append(first_part, len(q))[starts].tolist()
-        # Rows covered in every inner column of an object: bounds per object.
-        big, first = np.int64(1 << 40), starts[:-1]
-        t_lo = np.minimum.reduceat(np.where(edge, big, j_top), first).tolist()
-        t_hi = np.maximum.reduceat(np.where(edge, -big, j_top), first).tolist()
-        b_lo = np.minimum.reduceat(np.where(edge, big, j_bot), first).tolist()
-        b_hi = np.maximum.reduceat(np.where(edge, -big, j_bot), first).tolist()
+        t_hi, b_lo = t_hi.tolist(), b_lo.tolist()
         flat = img.reshape(-1, 3)
-        for n, (i0, _, _) in enumerate(spans):
-            a, b = part_at[n], part_at[n + 1]
+        # Objects of one level share no column: blend each level's partial pixels in one go.
+        n = 0
+        while n < len(spans):
+            m = n
+            while m < len(spans) and level[m] == level[n]:
+                m += 1
+            a, b = part_at[n], part_at[m]
             under = flat[pix[a:b]]
-            k0, k1 = starts[n] + int(edge[starts[n]]), starts[n + 1] - int(edge[starts[n + 1] - 1])
-            if k1 > k0:
-                c0, c1 = i0 + k0 - starts[n], i0 + k1 - starts[n]
-                # Rows inside every inner column: a plain fill; the bands above and below: masked.
-                m0, m1 = max(t_hi[n] + 1, 0), min(b_lo[n] - 1, hgt - 1)
-                if m1 >= m0:
-                    img[m0:m1 + 1, c0:c1] = colors_u8[None, k0:k1]
-                for r0, r1 in ((max(t_lo[n] + 1, 0), min(t_hi[n], hgt - 1, b_hi[n] - 1)),
-                               (max(b_lo[n], t_hi[n] + 1, 0), min(b_hi[n] - 1, hgt - 1))):
-                    if r1 >= r0:
-                        rows = self._rows[r0:r1 + 1, None]
-                        full = (rows > j_top[k0:k1]) & (rows < j_bot[k0:k1])
-                        np.copyto(img[r0:r1 + 1, c0:c1], colors_u8[None, k0:k1], where=full[:, :, None])
-            if b > a:
-                flat[pix[a:b]] = (under * keep[a:b] + paint[a:b]).astype(np.uint8)
+            for k in range(n, m):
+                k0, k1 = starts[k] + int(edge[starts[k]]), starts[k + 1] - int(edge[starts[k + 1] - 1])
+                m0, m1 = max(t_hi[k] + 1, 0), min(b_lo[k] - 1, hgt - 1)
+                if k1 > k0 and m1 >= m0:
+                    c0 = spans[k][0] + k0 - starts[k]
+                    img[m0:m1 + 1, c0:c0 + k1 - k0] = colors_u8[None, k0:k1]
+            flat[pix[a:b]] = (under * keep[a:b] + paint[a:b]).astype(np.uint8)
+            n = m
 
 
 def _robot_body(robot: RobotSpec | tuple[int, float, float, Sequence[int]]) -> _Body:
