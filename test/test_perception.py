@@ -100,6 +100,17 @@ def test_depth_and_bearing_from_pixels_off_axis_with_half_covered_row() -> None:
     assert d.range_m == pytest.approx(near + R, abs=2e-4)
 
 
+@pytest.mark.parametrize("gap", [0, 1, 2, 3, 4])
+def test_two_objects_a_few_pixels_apart(gap: int) -> None:
+    cam = _camera()
+    _, est = _pipeline(cam)
+    img = _card(220, 272, 200, 239)
+    img[200:300, 240 + gap:290 + gap] = OBSTACLE_BGR  # an obstacle a few pixels to its right
+    dets = est.estimate(img)
+    # Touching runs are ordered by depth, runs 2 px apart are both free: either way no crash.
+    assert [d.kind for d in dets].count(OBSTACLE) == 1
+
+
 def test_camera_yaw_rotates_into_the_body_frame() -> None:
     cam = _camera()
     ren, est = _pipeline(cam)

@@ -244,7 +244,7 @@ class DepthEstimator:
     def _resolve_occlusions(self, runs: list[_Run], heights: list[dict[str, tuple[float, float]]]) -> None:
         """Where two runs touch, the nearer object's side is free and the farther one's hidden."""
         for n, (left, right) in enumerate(zip(runs[:-1], runs[1:])):
-            if right.first - left.last > 3:
+            if "R" not in heights[n] or "L" not in heights[n + 1]:
                 continue  # background between them: both sides were classified from it
             z_left = self._heights[left.cls] / heights[n]["R"][1]
             z_right = self._heights[right.cls] / heights[n + 1]["L"][1]
