@@ -42,6 +42,22 @@ class _Pending:
     camera_yaw_body: float | None = None  # pan servo set-point (pan 'tracking' only)
 
 
+def integrate_poses(poses: np.ndarray, cmds_body: np.ndarray, dt: float, kinematics: str) -> np.ndarray:
+    """:func:`integrate_pose` for many robots at once: poses (N, 3), commands (N, 3)."""
+    x, y, th = poses[:, 0], poses[:, 1], poses[:, 2]
+    c, s = np.cos(th), np.sin(th)
+    if kinematics == "single_integrator":
+        vx, vy = cmds_body[:, 0], cmds_body[:, 1]
+        return np.stack([x + (c * vx - s * vy) * dt, y + (s * vx + c * vy) * dt, th], axis=1)
+    v, w = cmds_body[:, 0], cmds_body[:, 2]
+    straight = np.abs(w) < 1e-9
+    w_safe = np.where(straight, 1.0, w)
+    th2 = th + w * dt
+    x2 = np.where(straight, x + v * c * dt, x + v / w_safe * (np.sin(th2) - s))
+    y2 = np.where(straight, y + v * s * dt, y - v / w_safe * (np.cos(th2) - c))
+    return np.stack([x2, y2, wrap_angle(th2) if len(th2) else th2], axis=1)
+
+
 def integrate_pose(pose: np.ndarray, cmd_body: np.ndarray, dt: float, kinematics: str) -> np.ndarray:
     """Exact integration of a constant body-frame command over ``dt`` seconds.
 
@@ -88,6 +104,8 @@ class World:
         self._obst_c = np.array([o.center for o in scenario.obstacles]).reshape(-1, 2)
         self._obst_r = np.array([o.radius_m for o in scenario.obstacles])
         self._renderer = None
+        self._pairs = np.triu_indices(len(self.ids), 1)
+        self._pair_radii = self.radii[self._pairs[0]] + self.radii[self._pairs[1]]
         self._check_clearances()
 
     # ------------------------------------------------------------------ time
@@ -130,9 +148,9 @@ class World:
             if t_next <= self.t_s:  # a command is due now; loop to apply it
                 continue
             dt = t_next - self.t_s
-            for n in range(len(self.ids)):
-                if np.any(self.applied[n]):
-                    self.poses[n] = integrate_pose(self.poses[n], self.applied[n], dt, kin)
+            moving = np.any(self.applied != 0.0, axis=1)
+            if moving.any():
+                self.poses[moving] = integrate_poses(self.poses[moving], self.applied[moving], dt, kin)
             self.t_s = t_next
             self._check_clearances()
         self.t_s = max(self.t_s, t_target_s)
@@ -152,20 +170,24 @@ class World:
         p = self.poses[:, :2]
         M = len(self.ids)
         if M > 1:
-            diff = p[:, None, :] - p[None, :, :]
-            dist = np.hypot(diff[..., 0], diff[..., 1])
-            iu = np.triu_indices(M, 1)
-            self.min_robot_distance_m = min(self.min_robot_distance_m, float(dist[iu].min()))
-            gaps = dist - self.radii[:, None] - self.radii[None, :]
-            for a, b in zip(*iu):
-                self._contact("robot", int(a), int(b), gaps[a, b] < 0)
+            iu = self._pairs
+            d = p[iu[0]] - p[iu[1]]
+            dist = np.hypot(d[:, 0], d[:, 1])
+            self.min_robot_distance_m = min(self.min_robot_distance_m, float(dist.min()))
+            gaps = dist - self._pair_radii
+            touching = gaps < 0
+            if touching.any() or self._in_contact:  # contacts are rare: only then walk the pairs
+                for n in range(len(gaps)):
+                    self._contact("robot", int(iu[0][n]), int(iu[1][n]), bool(touching[n]))
         if len(self._obst_r):
             d = p[:, None, :] - self._obst_c[None, :, :]
             clear = np.hypot(d[..., 0], d[..., 1]) - self._obst_r[None, :] - self.radii[:, None]
             self.min_obstacle_clearance_m = min(self.min_obstacle_clearance_m, float(clear.min()))
-            for a in range(M):
-                for o in range(len(self._obst_r)):
-                    self._contact("obstacle", a, o, clear[a, o] < 0)
+            touching = clear < 0
+            if touching.any() or self._in_contact:
+                for a in range(M):
+                    for o in range(len(self._obst_r)):
+                        self._contact("obstacle", a, o, bool(touching[a, o]))
 
     def _contact(self, kind: str, a: int, b: int, touching: bool) -> None:
         key = (kind, a, b)
