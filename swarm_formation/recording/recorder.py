@@ -1,0 +1,265 @@
+"""The recorder process: a small rclpy node that writes every topic of a run into a rosbag2 (MCAP) bag.
+
+    python -m swarm_formation.recording.recorder --bag DIR [--scenario FILE] [--record-images]
+        [--domain-id N] [--time auto|sim|wall] [--flush-period S] [--ready-file PATH]
+
+- Topics: those of the topic contract for the scenario's robots are subscribed
+  at start (so nothing published after the recorder is up is missed), and every
+  other topic that appears in the graph is added as it is discovered (polled
+  every 0.5 s). Camera frames (``sensor_msgs/Image`` and ``CompressedImage``)
+  are left out unless ``--record-images``; ``/parameter_events`` is left out.
+- Messages are subscribed raw: their CDR bytes go into the bag unchanged.
+- Log time (the time the bag indexes by) is the receive time: with ``--time
+  sim`` the latest ``/clock`` value received so far (0 before the first, as ROS
+  sim time is), with ``--time wall`` the wall clock (ns since the epoch);
+  ``auto`` (default) takes sim if a ``/clock`` message has arrived before the
+  first other message, else wall, and keeps that choice for the whole bag. The
+  choice is stored as custom data ``swarm_formation.log_time``. Header stamps
+  are never changed; the analysis uses them where messages have them.
+- Never loses data: chunks are flushed and fsync'ed every ``--flush-period``
+  (0.25 s) of wall time; SIGINT or SIGTERM drain what is still queued (up to
+  0.5 s) and close the bag completely; a SIGKILL loses at most the last flush
+  period, and ``scripts/recover_bag.py`` makes the rest readable.
+- Prints ``recorder: ready`` (and touches ``--ready-file``) once its
+  subscriptions exist, and one summary line when it has closed the bag.
+  Exit 0 after a clean close, 1 on an error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import re
+import signal
+import struct
+import sys
+import time
+from pathlib import Path
+
+from swarm_formation.recording.bagio import (FLUSH_PERIOD_S, LOG_TIME_KEY, SCENARIO_TOPIC, WALL_SPAN_KEY,
+                                             BagWriter, scenario_yaml)
+from swarm_formation.recording.errors import RecordingError
+
+IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+ALWAYS_EXCLUDED = ("/parameter_events",)
+DISCOVERY_PERIOD_S = 0.5
+DRAIN_S = 0.5  # after SIGINT/SIGTERM: keep taking queued messages this long (wall s), or until idle
+IDLE_S = 0.1
+QUEUE_DEPTH = 1000  # per subscription: the recorder may lag behind a lock-step run going faster than real time
+
+
+def contract_topics(sc, record_images: bool) -> dict[str, str]:
+    """The topic contract (docs/ARCHITECTURE.md) of a scenario: topic -> type."""
+    topics = {"/clock": "rosgraph_msgs/msg/Clock", "/sim/ground_truth": "geometry_msgs/msg/PoseArray",
+              "/sim/status": "std_msgs/msg/String"}
+    for rid in sc.robot_ids:
+        ns = f"/robot{rid}"
+        topics[f"{ns}/odom"] = "nav_msgs/msg/Odometry"
+        topics[f"{ns}/detections"] = "visualization_msgs/msg/MarkerArray"
+        topics[f"{ns}/cmd_vel"] = "geometry_msgs/msg/Twist"
+        topics[f"{ns}/camera/camera_info"] = "sensor_msgs/msg/CameraInfo"
+        if record_images:
+            topics[f"{ns}/camera/image_raw"] = "sensor_msgs/msg/Image"
+    return topics
+
+
+def clock_ns(cdr: bytes) -> int:
+    """The time (ns) in a CDR-encoded rosgraph_msgs/Clock (4-byte encapsulation header, int32 sec, uint32 nsec)."""
+    fmt = "<iI" if cdr[1] == 1 else ">iI"
+    sec, nsec = struct.unpack_from(fmt, cdr, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+def message_class(msgtype: str):
+    """The rclpy message class of 'pkg/msg/Name'."""
+    pkg, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+class Recorder:
+    """The recorder node's I/O: subscriptions in, bag out."""
+
+    def __init__(self, node, writer: BagWriter, *, topics: dict[str, str], record_images: bool,
+                 time_mode: str, exclude: re.Pattern | None, skip: set[str]) -> None:
+        self.node = node
+        self.writer = writer
+        self.record_images = record_images
+        self.time_mode = time_mode  # 'auto' until the first non-clock message decides
+        self.exclude = exclude
+        self.skip = set(skip) | set(ALWAYS_EXCLUDED)
+        self.subs: dict[str, tuple[str, object, bool]] = {}  # topic -> (type, subscription, reliable)
+        self.last_clock_ns: int | None = None
+        self.first_wall_ns: int | None = None
+        self.last_wall_ns: int | None = None
+        self.last_callback = time.monotonic()
+        self.errors = 0
+        for topic, msgtype in topics.items():
+            self._subscribe(topic, msgtype, reliable=True)
+        node.create_timer(DISCOVERY_PERIOD_S, self.discover)
+
+    # ---------------------------------------------------------------- subscriptions
+
+    def _wanted(self, topic: str, msgtype: str) -> bool:
+        if topic in self.skip or (msgtype in IMAGE_TYPES and not self.record_images):
+            return False
+        return not (self.exclude and self.exclude.search(topic))
+
+    def _subscribe(self, topic: str, msgtype: str, reliable: bool) -> None:
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        try:
+            cls = message_class(msgtype)
+        except (ImportError, AttributeError, ValueError):
+            self.node.get_logger().warning(f"{topic}: type {msgtype} has no Python module here; not recorded")
+            self.skip.add(topic)
+            return
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
+                         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.VOLATILE)
+        old = self.subs.pop(topic, None)
+        if old is not None:
+            self.node.destroy_subscription(old[1])
+        sub = self.node.create_subscription(cls, topic, lambda data, t=topic, m=msgtype: self.on_message(t, m, data),
+                                            qos, raw=True)
+        self.subs[topic] = (msgtype, sub, reliable)
+
+    def discover(self) -> None:
+        """Subscribe to new topics; follow best-effort publishers (a reliable reader would not match them)."""
+        from rclpy.qos import ReliabilityPolicy
+
+        for topic, types in self.node.get_topic_names_and_types():
+            if len(types) != 1:
+                continue
+            msgtype = types[0]
+            if not self._wanted(topic, msgtype):
+                continue
+            pubs = self.node.get_publishers_info_by_topic(topic)
+            if not pubs and topic not in self.subs:
+                continue
+            best_effort = any(p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for p in pubs)
+            current = self.subs.get(topic)
+            if current is None or (current[2] and best_effort):
+                self._subscribe(topic, msgtype, reliable=not best_effort)
+
+    # ---------------------------------------------------------------- messages
+
+    def on_message(self, topic: str, msgtype: str, data: bytes) -> None:
+        """Write one raw message with its receive time."""
+        now_wall = time.time_ns()
+        self.last_callback = time.monotonic()
+        try:
+            if topic == "/clock":
+                self.last_clock_ns = clock_ns(data)
+            if self.time_mode == "auto" and topic != "/clock":
+                self.time_mode = "sim" if self.last_clock_ns is not None else "wall"
+                self.writer.set_custom_data(LOG_TIME_KEY, self.time_mode)
+            if self.time_mode == "wall":
+                t_ns = now_wall
+            else:
+                t_ns = self.last_clock_ns or 0
+            self.writer.write(topic, msgtype, t_ns, data)
+        except (RecordingError, struct.error, IndexError) as exc:
+            self.errors += 1
+            if self.errors <= 10:
+                self.node.get_logger().error(f"{topic}: not recorded: {exc}")
+            return
+        self.first_wall_ns = self.first_wall_ns or now_wall
+        self.last_wall_ns = now_wall
+
+    def close(self) -> None:
+        """Close the bag (summary, index, metadata.yaml)."""
+        if self.first_wall_ns is not None:
+            self.writer.set_custom_data(WALL_SPAN_KEY, f"{(self.last_wall_ns - self.first_wall_ns) / 1e9:.6f}")
+        if self.time_mode != "auto":
+            self.writer.set_custom_data(LOG_TIME_KEY, self.time_mode)
+        self.writer.close()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m swarm_formation.recording.recorder",
+                                description="Record a run's topics into a rosbag2 (MCAP) bag.")
+    p.add_argument("--bag", required=True, help="bag directory to create (must not exist)")
+    p.add_argument("--scenario", help="scenario YAML: stored in the bag, and its robots' topics subscribed at start")
+    p.add_argument("--record-images", action="store_true", help="also record camera frames")
+    p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (else the environment's)")
+    p.add_argument("--time", choices=("auto", "sim", "wall"), default="auto", help="log time source (see above)")
+    p.add_argument("--flush-period", type=float, default=FLUSH_PERIOD_S, help="wall s between chunk flushes")
+    p.add_argument("--exclude", help="regular expression of topics not to record")
+    p.add_argument("--ready-file", help="touched once the subscriptions exist")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    sc = None
+    if args.scenario:
+        from swarm_formation.core.errors import ScenarioError
+        from swarm_formation.core.scenario import load_scenario
+
+        try:
+            sc = load_scenario(args.scenario)
+        except ScenarioError as exc:
+            print(f"recorder: error: {exc}", file=sys.stderr)
+            return 2
+    if not args.flush_period > 0:
+        print(f"recorder: error: --flush-period must be > 0, got {args.flush_period}", file=sys.stderr)
+        return 2
+    stop = {"signal": None}
+
+    def on_signal(signum, _frame):
+        if stop["signal"] is not None:  # a second signal: close now
+            raise KeyboardInterrupt
+        stop["signal"] = signum
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    try:
+        writer = BagWriter(args.bag, scenario_text=scenario_yaml(sc) if sc else None,
+                           flush_period_s=args.flush_period)
+    except RecordingError as exc:
+        print(f"recorder: error: {exc}", file=sys.stderr)
+        return 1
+    init_kw = {"domain_id": args.domain_id} if args.domain_id is not None else {}
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO, **init_kw)
+    node = rclpy.create_node("swarm_recorder")
+    rec = None
+    try:
+        rec = Recorder(node, writer, topics=contract_topics(sc, args.record_images) if sc else {},
+                       record_images=args.record_images, time_mode=args.time,
+                       exclude=re.compile(args.exclude) if args.exclude else None,
+                       skip={SCENARIO_TOPIC} if sc else set())
+        if args.ready_file:
+            Path(args.ready_file).touch()
+        print(f"recorder: ready, recording into {args.bag}", flush=True)
+        deadline = None
+        while True:
+            rclpy.spin_once(node, timeout_sec=0.02)
+            writer.maybe_flush()
+            if stop["signal"] is not None:
+                now = time.monotonic()
+                deadline = deadline or now + DRAIN_S
+                if now >= deadline or now - rec.last_callback >= IDLE_S:
+                    break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if rec is not None:
+            rec.close()
+        else:
+            writer.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    n = sum(writer.counts.values())
+    print(f"recorder: closed {args.bag}: {n} messages on {len(writer.counts)} topics "
+          f"({json.dumps(writer.counts, sort_keys=True)})", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
