@@ -21,6 +21,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cmp_to_key
+from itertools import accumulate
 
 import cv2
 import numpy as np
@@ -31,6 +32,7 @@ from swarm_formation.core.scenario import RobotSpec
 WALL_BGR = (190, 190, 190)  # the plain wall/sky above the horizon: light, unsaturated
 FLOOR_BGR = (135, 135, 135)  # the floor: mid grey, unsaturated
 SHADING = 0.15  # cylinders darken by up to this fraction towards their limbs (Lambert-like)
+_PIXEL = np.dtype((np.void, 3))  # a BGR pixel as one item
 _MIN_FORWARD = 1e-6  # rays closer than this to the image plane are not drawn (m)
 
 
@@ -153,15 +155,18 @@ class Renderer:
             return
         # Painter's levels: an object goes one level above every farther object it shares a column
         # with; drawing level by level keeps the order where it matters.
-        level = [0] * len(spans)
-        for n, (i0, i1, _) in enumerate(spans):
-            level[n] = 1 + max((level[m] for m in range(n) if spans[m][0] <= i1 and i0 <= spans[m][1]), default=-1)
+        level: list[int] = []
+        for i0, i1, _ in spans:
+            below = [lv for (j0, j1, _), lv in zip(spans, level) if j0 <= i1 and i0 <= j1]
+            level.append(max(below) + 1 if below else 0)
         order = sorted(range(len(spans)), key=lambda n: level[n])  # stable: painter's order within a level
-        spans, params, level = [spans[n] for n in order], [params[n] for n in order], [level[n] for n in order]
+        spans, level = [spans[n] for n in order], [level[n] for n in order]
         counts = [i1 - i0 + 1 for i0, i1, _ in spans]
-        starts = np.cumsum([0] + counts).tolist()
-        per_col = np.repeat(np.array(params), counts, axis=0)
-        u = per_col[:, 0] + (np.arange(starts[-1]) - np.repeat(starts[:-1], counts))
+        starts = [0, *accumulate(counts)]
+        table = np.array([params[n] for n in order])
+        table[:, 0] -= starts[:-1]  # column = this + index into the concatenated columns
+        per_col = np.repeat(table, counts, axis=0)
+        u = per_col[:, 0] + np.arange(starts[-1])
         u_left, u_right, dist, bearing, radius, height = per_col[:, 1:7].T
         # Horizontal coverage, and the middle of each column's covered part (where its height is taken).
         a, b = np.maximum(u - 0.5, u_left), np.minimum(u + 0.5, u_right)
@@ -200,11 +205,12 @@ class Renderer:
         cover = np.minimum(np.maximum(np.minimum(rowf + 0.5, y_bot[q]) - np.maximum(rowf - 0.5, y_top[q]), 0.0), 1.0)
         cover *= h_cov[q]
         keep = (1.0 - cover)[:, None]
-        paint = cover[:, None] * colors[q] + 0.5
+        paint = cover[:, None] * colors.take(q, axis=0) + 0.5
         pix = row * wid + u.astype(np.int64)[q]
         part_at = np.append(first_part, len(q))[starts].tolist()
         t_hi, b_lo = t_hi.tolist(), b_lo.tolist()
         flat = img.reshape(-1, 3)
+        pixels = img.view(_PIXEL).reshape(-1)  # one 3-byte item per pixel: a fast scatter target
         # Objects of one level share no column: blend each level's partial pixels in one go.
         n = 0
         while n < len(spans):
@@ -212,14 +218,15 @@ class Renderer:
             while m < len(spans) and level[m] == level[n]:
                 m += 1
             a, b = part_at[n], part_at[m]
-            under = flat[pix[a:b]]
+            under = flat.take(pix[a:b], axis=0)  # take: much faster than fancy row indexing
             for k in range(n, m):
                 k0, k1 = starts[k] + int(edge[starts[k]]), starts[k + 1] - int(edge[starts[k + 1] - 1])
                 m0, m1 = max(t_hi[k] + 1, 0), min(b_lo[k] - 1, hgt - 1)
                 if k1 > k0 and m1 >= m0:
                     c0 = spans[k][0] + k0 - starts[k]
                     img[m0:m1 + 1, c0:c0 + k1 - k0] = colors_u8[None, k0:k1]
-            flat[pix[a:b]] = (under * keep[a:b] + paint[a:b]).astype(np.uint8)
+            blended = (under * keep[a:b] + paint[a:b]).astype(np.uint8)
+            pixels[pix[a:b]] = blended.view(_PIXEL).reshape(-1)
             n = m
 
 
