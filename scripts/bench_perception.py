@@ -3,8 +3,8 @@
 
 Usage: ``python scripts/bench_perception.py [--config config/paper_fig5.yaml] [--repeats 7]``
 
-Speed: median frames/s over several repeats, for the scenario's camera with its
-four robots and four obstacles in view. Accuracy: range error against distance,
+Speed: median frames/s over several repeats on one core (OpenCV limited to one
+thread), for the scenario's camera with its four robots and four obstacles in view. Accuracy: range error against distance,
 next to the one-pixel bound of eq. (11), over the feasible interval of Section V-C
 (vision_limits), worst case over bearings across the field of view.
 """
@@ -17,6 +17,7 @@ import statistics
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from swarm_formation.core.camera import PinholeCamera
@@ -112,6 +113,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=7)
     args = ap.parse_args()
     sc = load_scenario(args.config)
+    cv2.setNumThreads(1)  # one core, as a robot's node would get
     barrel = (-0.25, 0.08, 0.001, -0.001, 0.0)
     speed(sc, args.repeats)
     speed(sc, args.repeats, barrel)

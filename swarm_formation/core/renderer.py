@@ -83,7 +83,6 @@ class Renderer:
         self._cx = camera.cx - canvas.u0
         self._cy = camera.cy - canvas.v0
         self._background = _background(canvas.height, canvas.width, self._cy)
-        self._rows = np.arange(canvas.height)
         self._distort: tuple[np.ndarray, np.ndarray] | None = None
         if camera.has_distortion:
             self._distort = cv2.convertMaps(*camera.distortion_maps, cv2.CV_16SC2)
