@@ -26,6 +26,7 @@ from swarm_formation.core.errors import ScenarioError
 from swarm_formation.core.scenario import load_scenario, vision_report
 from swarm_formation.launcher.processes import REPO, Child, free_domain_id, node_argv, ros_env, stop_all
 from swarm_formation.nodes.params import export_params, robot_params
+from swarm_formation.recording import launch as recording
 
 DEFAULT_SCENARIO = REPO / "config" / "paper_fig5.yaml"
 
@@ -41,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robots", help="comma-separated robot ids whose nodes to start here (default: all)")
     p.add_argument("--export-params", metavar="DIR",
                    help="write robot<i>.yaml params files for real robots into DIR and exit")
+    recording.add_arguments(p)
     return p
 
 
@@ -141,7 +143,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         print(f"error: --domain-id must be 0..232, got {args.domain_id}", file=sys.stderr)
         return 2
-    return Run(sc, args, robots).execute()
+    run = Run(sc, args, robots)
+    return recording.finish(run, run.execute())
 
 
 class Run:
@@ -207,6 +210,7 @@ class Run:
             "scenario": str(Path(sc.path).resolve()), "lockstep": self.lockstep, "out_dir": str(out.resolve()),
             "duration_s": float(sc.timing.duration_s), "seed": int(sc.seed)}}}
         (out / "params" / "world.yaml").write_text(yaml.safe_dump(world_params), encoding="utf-8")
+        recorder = recording.start_recorder(self, env)  # subscribed before the world publishes anything
         self.spawn("world", "world", ["-r", "__node:=world", "--params-file", str(out / "params" / "world.yaml")],
                    env)
         camera = sc.sensing.mode == "camera"
@@ -216,6 +220,7 @@ class Run:
                 self.spawn(f"robot{rid}/depth_estimator", "depth_estimator", ["-r", "__node:=depth_estimator", *ns],
                            env)
             self.spawn(f"robot{rid}/controller", "controller", ["-r", "__node:=controller", *ns], env)
+        self.children += [recorder] if recorder else []  # after the world: children[0] stays the world
         self.console.line(f"[launcher] started {len(self.children)} processes: "
                           + ", ".join(f"{c.name} ({c.pid})" for c in self.children))
         code = self._watch()

@@ -8,12 +8,15 @@ stamps); each robot's range estimates from its ``detections`` (one CYLINDER
 per robot seen, body-frame centre; times = header stamps = image stamps),
 against the ground-truth distance at the same stamp; commanded speeds from each
 ``cmd_vel`` (Twist has no stamp: times = log times, i.e. receive times in sim
-time); and the last ``/sim/status`` JSON, whose ``reached_goal``,
+time). What only the world knows is taken from the world's summary stored on
+``/sim/summary`` (see the recorder's ``--summary-file``): ``reached_goal``,
 ``wall_time_s``, ``min_robot_distance_m``, ``min_obstacle_clearance_m``,
-``collision_events`` and ``sensing`` keys (those it has) are taken as the world
-reported them: the world checks contacts at its physics step, finer than the
-recorded camera-rate ground truth. Without them they are computed from the
-recorded samples (``GoalMonitor``, sampled clearances, the recorder's wall span).
+``collision_events``, ``sensing`` (the world checks contacts at its physics
+step, finer than the camera-rate ground truth). Without it (a killed run):
+``reached_goal`` from the last ``/sim/status`` (``reached``) or else
+``GoalMonitor`` over the samples, clearances from the samples, wall time from
+the recorder's wall span. Everything else (sim time, final position errors,
+distance errors) is computed from the recorded ground truth.
 
 Outputs: ``summary.json`` (``core.metrics.summarize``: the launcher's keys),
 ``trajectory.csv``, ``paths.png``, ``distances.png``, ``ranges.png``,
@@ -33,13 +36,12 @@ import numpy as np
 
 from swarm_formation.core.metrics import GoalMonitor, TrajectoryLog, summarize
 from swarm_formation.core.scenario import Scenario
-from swarm_formation.recording.bagio import WALL_SPAN_KEY, bag_info, deserialize, iter_messages, scenario_from_bag
+from swarm_formation.recording.bagio import (SUMMARY_TOPIC, WALL_SPAN_KEY, bag_info, deserialize, iter_messages,
+                                             scenario_from_bag)
 from swarm_formation.recording.errors import RecordingError
 
 NS = 1_000_000_000
 _ROBOT_TOPIC = re.compile(r"^/robot(\d+)/(cmd_vel|detections)$")
-STATUS_KEYS = ("reached_goal", "wall_time_s", "min_robot_distance_m", "min_obstacle_clearance_m",
-               "collision_events", "sensing")
 
 
 @dataclass
@@ -52,6 +54,7 @@ class RunData:
     commands: dict[int, np.ndarray]  # robot id -> (K, 4) [t_log_s, vx, vy, wz]
     detections: dict[int, list[tuple[float, int, float]]]  # observer -> [(stamp_s, target id, range_m)]
     status: dict = field(default_factory=dict)  # the last /sim/status JSON
+    world_summary: dict = field(default_factory=dict)  # /sim/summary: the world's own summary.json
     custom_data: dict = field(default_factory=dict)
 
 
@@ -72,7 +75,8 @@ def load_run(bag: str | os.PathLike) -> RunData:
     commands: dict[int, list] = {rid: [] for rid in sc.robot_ids}
     detections: dict[int, list] = {rid: [] for rid in sc.robot_ids}
     status: dict = {}
-    topics = ["/sim/ground_truth", "/sim/status"] + [t for t in info.topics if _ROBOT_TOPIC.match(t)]
+    world_summary: dict = {}
+    topics = ["/sim/ground_truth", "/sim/status", SUMMARY_TOPIC] + [t for t in info.topics if _ROBOT_TOPIC.match(t)]
     for m in iter_messages(bag, topics):
         msg = deserialize(m)
         if m.topic == "/sim/ground_truth":
@@ -80,13 +84,13 @@ def load_run(bag: str | os.PathLike) -> RunData:
                 raise RecordingError(f"{bag}: ground truth has {len(msg.poses)} poses, the scenario {M} robots")
             gt_t.append(_stamp_s(msg.header.stamp))
             gt_p.append([[p.position.x, p.position.y, _yaw(p.orientation)] for p in msg.poses])
-        elif m.topic == "/sim/status":
+        elif m.topic in ("/sim/status", SUMMARY_TOPIC):
             try:
                 doc = json.loads(msg.data)
             except json.JSONDecodeError:
                 continue
             if isinstance(doc, dict):
-                status.update(doc)
+                (status if m.topic == "/sim/status" else world_summary).update(doc)
         else:
             rid, kind = _ROBOT_TOPIC.match(m.topic).groups()
             rid = int(rid)
@@ -104,7 +108,7 @@ def load_run(bag: str | os.PathLike) -> RunData:
     order = np.argsort(gt_t, kind="stable")
     times, poses = np.asarray(gt_t)[order], np.asarray(gt_p, dtype=float)[order]
     cmds = {rid: np.asarray(v, dtype=float).reshape(-1, 4) for rid, v in commands.items()}
-    return RunData(sc, times, poses, cmds, detections, status, info.custom_data)
+    return RunData(sc, times, poses, cmds, detections, status, world_summary, info.custom_data)
 
 
 def held_commands(run: RunData) -> np.ndarray:
@@ -146,9 +150,11 @@ def summarize_run(run: RunData) -> dict:
     """The run's summary (``core.metrics.summarize`` keys), world-reported values preferred (module docstring)."""
     sc = run.scenario
     log = trajectory_log(run)
-    st = run.status
+    st = run.world_summary
     if "reached_goal" in st:
         reached = bool(st["reached_goal"])
+    elif "reached" in run.status:
+        reached = bool(run.status["reached"])
     else:
         monitor = GoalMonitor(sc)
         reached = any(monitor.update(t_s, row) for t_s, row in zip(run.times, run.poses))

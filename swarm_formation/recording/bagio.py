@@ -33,6 +33,7 @@ from swarm_formation.core.scenario import Scenario, parse_scenario
 from swarm_formation.recording.errors import RecordingError
 
 SCENARIO_TOPIC = "/sim/scenario"
+SUMMARY_TOPIC = "/sim/summary"  # the world's summary.json, written by the recorder as it closes (std_msgs/String)
 STRING_TYPE = "std_msgs/msg/String"
 SCENARIO_KEY = "swarm_formation.scenario_yaml"
 LOG_TIME_KEY = "swarm_formation.log_time"

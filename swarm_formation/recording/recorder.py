@@ -1,12 +1,15 @@
 """The recorder process: a small rclpy node that writes every topic of a run into a rosbag2 (MCAP) bag.
 
     python -m swarm_formation.recording.recorder --bag DIR [--scenario FILE] [--record-images]
-        [--domain-id N] [--time auto|sim|wall] [--flush-period S] [--ready-file PATH]
+        [--domain-id N] [--time auto|sim|wall] [--flush-period S] [--ready-file PATH] [--summary-file PATH]
+        [--transient-local] [--exclude REGEX]
 
 - Topics: those of the topic contract for the scenario's robots are subscribed
   at start (so nothing published after the recorder is up is missed), and every
   other topic that appears in the graph is added as it is discovered (polled
-  every 0.5 s). Camera frames (``sensor_msgs/Image`` and ``CompressedImage``)
+  every 0.5 s); each subscription's QoS follows its publishers' (reliable
+  unless one is best effort, transient local when all are, so a late match
+  still delivers their history). Camera frames (``sensor_msgs/Image`` and ``CompressedImage``)
   are left out unless ``--record-images``; ``/parameter_events`` is left out.
 - Messages are subscribed raw: their CDR bytes go into the bag unchanged.
 - Log time (the time the bag indexes by) is the receive time: with ``--time
@@ -16,6 +19,8 @@
   first other message, else wall, and keeps that choice for the whole bag. The
   choice is stored as custom data ``swarm_formation.log_time``. Header stamps
   are never changed; the analysis uses them where messages have them.
+- ``--summary-file``: the run's ``summary.json`` (written by the world as it
+  ends), if it exists when the recorder closes, goes in as ``/sim/summary``.
 - Never loses data: chunks are flushed and fsync'ed every ``--flush-period``
   (0.25 s) of wall time; SIGINT or SIGTERM drain what is still queued (up to
   0.5 s) and close the bag completely; a SIGKILL loses at most the last flush
@@ -38,8 +43,8 @@ import sys
 import time
 from pathlib import Path
 
-from swarm_formation.recording.bagio import (FLUSH_PERIOD_S, LOG_TIME_KEY, SCENARIO_TOPIC, WALL_SPAN_KEY,
-                                             BagWriter, scenario_yaml)
+from swarm_formation.recording.bagio import (FLUSH_PERIOD_S, LOG_TIME_KEY, SCENARIO_TOPIC, STRING_TYPE,
+                                             SUMMARY_TOPIC, WALL_SPAN_KEY, BagWriter, scenario_yaml, string_cdr)
 from swarm_formation.recording.errors import RecordingError
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
@@ -47,6 +52,7 @@ ALWAYS_EXCLUDED = ("/parameter_events",)
 DISCOVERY_PERIOD_S = 0.5
 DRAIN_S = 0.5  # after SIGINT/SIGTERM: keep taking queued messages this long (wall s), or until idle
 IDLE_S = 0.1
+VOLATILE = ("/clock", "/sim/status")  # the world publishes these volatile in every mode
 QUEUE_DEPTH = 1000  # per subscription: the recorder may lag behind a lock-step run going faster than real time
 
 
@@ -60,6 +66,8 @@ def contract_topics(sc, record_images: bool) -> dict[str, str]:
         topics[f"{ns}/detections"] = "visualization_msgs/msg/MarkerArray"
         topics[f"{ns}/cmd_vel"] = "geometry_msgs/msg/Twist"
         topics[f"{ns}/camera/camera_info"] = "sensor_msgs/msg/CameraInfo"
+        topics[f"{ns}/joint_states"] = "sensor_msgs/msg/JointState"  # camera pan (world), when it pans
+        topics[f"{ns}/camera/pan_command"] = "sensor_msgs/msg/JointState"  # pan set-point (controller)
         if record_images:
             topics[f"{ns}/camera/image_raw"] = "sensor_msgs/msg/Image"
     return topics
@@ -82,21 +90,22 @@ class Recorder:
     """The recorder node's I/O: subscriptions in, bag out."""
 
     def __init__(self, node, writer: BagWriter, *, topics: dict[str, str], record_images: bool,
-                 time_mode: str, exclude: re.Pattern | None, skip: set[str]) -> None:
+                 time_mode: str, exclude: re.Pattern | None, skip: set[str], transient_local: bool = False) -> None:
         self.node = node
         self.writer = writer
         self.record_images = record_images
         self.time_mode = time_mode  # 'auto' until the first non-clock message decides
         self.exclude = exclude
         self.skip = set(skip) | set(ALWAYS_EXCLUDED)
-        self.subs: dict[str, tuple[str, object, bool]] = {}  # topic -> (type, subscription, reliable)
+        self.subs: dict[str, tuple[str, object, bool, bool]] = {}  # topic -> (type, sub, reliable, transient local)
         self.last_clock_ns: int | None = None
+        self.last_log_ns = 0
         self.first_wall_ns: int | None = None
         self.last_wall_ns: int | None = None
         self.last_callback = time.monotonic()
         self.errors = 0
         for topic, msgtype in topics.items():
-            self._subscribe(topic, msgtype, reliable=True)
+            self._subscribe(topic, msgtype, reliable=True, transient_local=transient_local and topic not in VOLATILE)
         node.create_timer(DISCOVERY_PERIOD_S, self.discover)
 
     # ---------------------------------------------------------------- subscriptions
@@ -106,7 +115,7 @@ class Recorder:
             return False
         return not (self.exclude and self.exclude.search(topic))
 
-    def _subscribe(self, topic: str, msgtype: str, reliable: bool) -> None:
+    def _subscribe(self, topic: str, msgtype: str, reliable: bool, transient_local: bool) -> None:
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
         try:
@@ -117,31 +126,37 @@ class Recorder:
             return
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
                          reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                         durability=DurabilityPolicy.VOLATILE)
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE)
         old = self.subs.pop(topic, None)
         if old is not None:
             self.node.destroy_subscription(old[1])
         sub = self.node.create_subscription(cls, topic, lambda data, t=topic, m=msgtype: self.on_message(t, m, data),
                                             qos, raw=True)
-        self.subs[topic] = (msgtype, sub, reliable)
+        self.subs[topic] = (msgtype, sub, reliable, transient_local)
 
     def discover(self) -> None:
-        """Subscribe to new topics; follow best-effort publishers (a reliable reader would not match them)."""
-        from rclpy.qos import ReliabilityPolicy
+        """Subscribe to new topics, and fit each subscription's QoS to its publishers.
+
+        A reliable reader does not match a best-effort writer, nor a transient-local
+        reader a volatile writer: such a subscription is made again, weaker. A
+        volatile subscription whose publishers are all transient local and that has
+        had no message yet is made transient local, to get what they sent before
+        the recorder matched (the lock-step nodes' start-up guarantee).
+        """
+        from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
         for topic, types in self.node.get_topic_names_and_types():
-            if len(types) != 1:
-                continue
-            msgtype = types[0]
-            if not self._wanted(topic, msgtype):
+            if len(types) != 1 or not self._wanted(topic, types[0]):
                 continue
             pubs = self.node.get_publishers_info_by_topic(topic)
-            if not pubs and topic not in self.subs:
+            if not pubs:
                 continue
-            best_effort = any(p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for p in pubs)
-            current = self.subs.get(topic)
-            if current is None or (current[2] and best_effort):
-                self._subscribe(topic, msgtype, reliable=not best_effort)
+            reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
+            tl = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs)
+            cur = self.subs.get(topic)
+            if cur is None or (cur[2] and not reliable) or (cur[3] and not tl) or \
+                    (tl and not cur[3] and self.writer.counts.get(topic, 0) == 0):
+                self._subscribe(topic, types[0], reliable=reliable, transient_local=tl)
 
     # ---------------------------------------------------------------- messages
 
@@ -160,6 +175,7 @@ class Recorder:
             else:
                 t_ns = self.last_clock_ns or 0
             self.writer.write(topic, msgtype, t_ns, data)
+            self.last_log_ns = max(self.last_log_ns, t_ns)
         except (RecordingError, struct.error, IndexError) as exc:
             self.errors += 1
             if self.errors <= 10:
@@ -168,8 +184,13 @@ class Recorder:
         self.first_wall_ns = self.first_wall_ns or now_wall
         self.last_wall_ns = now_wall
 
-    def close(self) -> None:
-        """Close the bag (summary, index, metadata.yaml)."""
+    def close(self, summary_file: str | None = None) -> None:
+        """Close the bag (summary, index, metadata.yaml), with the run's summary.json if there is one."""
+        if summary_file and os.path.isfile(summary_file):
+            with open(summary_file, encoding="utf-8") as f:
+                text = f.read()
+            t_ns = time.time_ns() if self.time_mode == "wall" else self.last_log_ns
+            self.writer.write(SUMMARY_TOPIC, STRING_TYPE, t_ns, string_cdr(text))
         if self.first_wall_ns is not None:
             self.writer.set_custom_data(WALL_SPAN_KEY, f"{(self.last_wall_ns - self.first_wall_ns) / 1e9:.6f}")
         if self.time_mode != "auto":
@@ -188,6 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--flush-period", type=float, default=FLUSH_PERIOD_S, help="wall s between chunk flushes")
     p.add_argument("--exclude", help="regular expression of topics not to record")
     p.add_argument("--ready-file", help="touched once the subscriptions exist")
+    p.add_argument("--transient-local", action="store_true",
+                   help="subscribe the scenario's topics (but /clock, /sim/status) transient local from the start: "
+                        "the lock-step nodes publish so, and a late match then still delivers their history")
+    p.add_argument("--summary-file", help="the run's summary.json: stored as /sim/summary when the bag is closed")
     return p
 
 
@@ -233,7 +258,8 @@ def main(argv: list[str] | None = None) -> int:
         rec = Recorder(node, writer, topics=contract_topics(sc, args.record_images) if sc else {},
                        record_images=args.record_images, time_mode=args.time,
                        exclude=re.compile(args.exclude) if args.exclude else None,
-                       skip={SCENARIO_TOPIC} if sc else set())
+                       skip=({SCENARIO_TOPIC} if sc else set()) | ({SUMMARY_TOPIC} if args.summary_file else set()),
+                       transient_local=args.transient_local)
         if args.ready_file:
             Path(args.ready_file).touch()
         print(f"recorder: ready, recording into {args.bag}", flush=True)
@@ -250,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
         pass
     finally:
         if rec is not None:
-            rec.close()
+            rec.close(args.summary_file)
         else:
             writer.close()
         node.destroy_node()

@@ -7,9 +7,8 @@ per camera frame t_k of the run (log time = t_k, as the recorder's sim time):
 twist = the command applied at t_k), ``cmd_vel`` (the command computed from
 frame k, i.e. the one applied from t_k + delay) and ``detections`` (one
 CYLINDER per robot seen, at the estimated range along the true bearing: the
-simulator logs ranges, not bearings); and at the end one ``/sim/status`` with
-the run's summary (state ``done``), which carries what a camera-rate log cannot
-(collisions and clearances checked at the physics step, ``reached_goal``).
+simulator logs ranges, not bearings); and at the end a ``/sim/status`` (done)
+and the run's summary on ``/sim/summary``, as the recorder stores the world's.
 """
 
 from __future__ import annotations
@@ -22,7 +21,8 @@ from collections import defaultdict
 import numpy as np
 
 from swarm_formation.core.geometry import relative_pose, world_to_frame
-from swarm_formation.recording.bagio import BagWriter, scenario_yaml, typestore
+from swarm_formation.recording.bagio import STRING_TYPE as STRING
+from swarm_formation.recording.bagio import SUMMARY_TOPIC, BagWriter, scenario_yaml, typestore
 
 NS = 1_000_000_000
 
@@ -112,7 +112,9 @@ def write_sim_bag(result, path: str | os.PathLike) -> str:
                     make("visualization_msgs/msg/MarkerArray", markers=markers))
                 if k + 1 < len(t):
                     put(f"{ns}/cmd_vel", "geometry_msgs/msg/Twist", t_k, _twist(c[k + 1, n]))
-        status = dict(result.summary, state="done")
-        put("/sim/status", "std_msgs/msg/String", float(t[-1]) if len(t) else 0.0,
-            make("std_msgs/msg/String", data=json.dumps(status)))
+        t_end = float(t[-1]) if len(t) else 0.0
+        status = {"t": t_end, "reached": result.summary["reached_goal"], "collisions": result.summary["collisions"],
+                  "done": True}  # the world node's status keys
+        put("/sim/status", STRING, t_end, make(STRING, data=json.dumps(status)))
+        put(SUMMARY_TOPIC, STRING, t_end, make(STRING, data=json.dumps(result.summary)))
     return str(path)

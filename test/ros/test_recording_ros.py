@@ -18,6 +18,7 @@ from collections import defaultdict
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
@@ -163,3 +164,85 @@ def test_sigkill_loses_at_most_about_a_second(tmp_path, source_bag):
     report = recover(bag)
     assert report.messages > 0
     assert check_loss(src, bag, at_signal, "SIGKILL") <= MAX_LOSS_S
+
+
+# --------------------------------------------------------------------------- through the launcher
+
+RUN_SWARM = ROOT / "scripts" / "run_swarm.py"
+
+
+def short_scenario(tmp_path: Path, duration_s: float) -> Path:
+    """Fig. 5 with ideal sensing and goals 0.4 m from the starts: a few seconds to the goal."""
+    import yaml
+
+    d = yaml.safe_load(FIG5.read_text())
+    d.update(name="rec_short", sensing={"mode": "ideal"})
+    d["timing"]["duration_s"] = duration_s
+    s = {r["id"]: r["start"] for r in d["robots"]}
+    d["goals"] = {"leader": [s[1][0] + 0.4, s[1][1] + 0.15], "first_follower": [s[2][0] + 0.4, s[2][1] + 0.15]}
+    path = tmp_path / "short.yaml"
+    path.write_text(yaml.safe_dump(d))
+    return path
+
+
+def launch(tmp_path: Path, *args: str) -> subprocess.Popen:
+    env = ros_env()
+    return subprocess.Popen([sys.executable, str(RUN_SWARM), "--domain-id", env["ROS_DOMAIN_ID"], *args], env=env,
+                            cwd=ROOT, stdout=open(tmp_path / "launcher.log", "w"), stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def test_launcher_records_and_its_analysis_matches_the_launchers_summary(tmp_path):
+    import json
+
+    from mcap.reader import make_reader
+
+    out = tmp_path / "out"
+    proc = launch(tmp_path, "--config", str(short_scenario(tmp_path, 12.0)), "--out", str(out))
+    assert proc.wait(timeout=120) == 0, (tmp_path / "launcher.log").read_text()
+    with open(out / "bag" / "bag.mcap", "rb") as f:
+        assert sum(1 for _ in make_reader(f).iter_messages()) > 0
+    run = json.loads((out / "summary.json").read_text())
+    ana = json.loads((out / "analysis" / "summary.json").read_text())
+    assert ana.keys() == run.keys()
+    for key in ("scenario", "reached_goal", "collisions", "collision_events", "min_robot_distance_m",
+                "min_obstacle_clearance_m", "wall_time_s", "sensing"):
+        assert ana[key] == run[key], key
+    # The world stops at the frame where the goal has held, without publishing that frame's
+    # ground truth: the bag ends one frame earlier (docs/RECORDING.md).
+    frame_s = 1.0 / 25
+    assert run["sim_time_s"] - frame_s - 1e-9 <= ana["sim_time_s"] <= run["sim_time_s"]
+    assert ana["final_position_error_m"] == pytest.approx(run["final_position_error_m"], abs=1e-4)
+    for pair, err in run["distance_error_m"].items():
+        assert ana["distance_error_m"][pair] == pytest.approx(err, abs=1e-3), pair
+    for name in ("paths.png", "distances.png", "ranges.png", "speeds.png"):
+        assert (out / "analysis" / name).exists()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_stopping_the_launcher_mid_run_leaves_a_complete_bag(tmp_path, sig):
+    import json
+
+    from swarm_formation.recording.analysis import load_run
+
+    out = tmp_path / "out"
+    proc = launch(tmp_path, "--config", str(short_scenario(tmp_path, 60.0)), "--out", str(out), "--realtime",
+                  "--no-analysis")
+    try:
+        log = tmp_path / "launcher.log"
+        deadline = time.monotonic() + 60
+        while "all nodes matched" not in log.read_text():
+            assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.1)
+        time.sleep(random.uniform(1.0, 3.0))
+        proc.send_signal(sig)
+        assert proc.wait(timeout=30) == 128 + sig
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert not needs_recovery(out / "bag")
+    stopped_at = json.loads((out / "summary.json").read_text())["sim_time_s"]  # the world's last frame
+    run = load_run(out / "bag")
+    print(f"{sig.name}: world stopped at {stopped_at:.2f} s, bag ground truth to {run.times[-1]:.2f} s")
+    assert run.times[-1] >= stopped_at - MAX_LOSS_S
+    assert np.all(np.diff(run.times) > 0) and run.times[0] == 0.0
