@@ -1,0 +1,108 @@
+#!/usr/bin/env python3
+"""Reproduce the paper's simulations: ``python scripts/reproduce_paper.py --out DIR``.
+
+Runs Figs. 3-6 (config/paper_fig3..6.yaml) through the ROS system
+(scripts/run_swarm.py: every node its own process, the run recorded as a bag and
+analysed from it) or, with ``--backend sim`` or when ROS is not available,
+through the in-process simulator (the same loop; its run is written as a bag and
+analysed by the same code). Then the sweeps, always in-process (same loop, much
+faster): final error and worst distance error against vbar, frame rate and delay
+(Fig. 4's setting), and range error against distance next to eq. (11).
+
+Writes into DIR: fig<N>/ (bag, analysis/ with summary.json and the figures),
+sweep_*.png, range_error.png, results.json and results.md (the tables).
+``--docs DIR2`` also copies the figures docs/RESULTS.md shows into DIR2:
+
+    python scripts/reproduce_paper.py --out runs/paper --docs docs/results
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import shutil
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+import numpy as np  # noqa: E402
+
+from swarm_formation.recording import experiments as X  # noqa: E402
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--backend", choices=("ros", "sim"), default="ros" if X.ros_available() else "sim",
+                   help="how Figs. 3-6 run (default: ros when rclpy and the launcher are there)")
+    p.add_argument("--sensing", choices=("camera", "ideal", "quantized"), default="camera",
+                   help="in-process runs: camera (renderer + estimator), ideal geometry, or ideal rounded to "
+                        "whole pixels (the ROS backend runs each scenario as written)")
+    p.add_argument("--figures", default="3,4,5,6", help="which figures (default: %(default)s)")
+    p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--no-sweeps", action="store_true")
+    p.add_argument("--quick", action="store_true", help="every other sweep point")
+    p.add_argument("--workers", type=int, default=2, help="sweep runs at once")
+    p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the ROS runs (default: the launcher's choice)")
+    p.add_argument("--docs", help="copy the figures docs/RESULTS.md uses into this directory")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results: dict = {"backend": args.backend, "sensing": args.sensing, "environment": X.environment_note()}
+    md = [f"# Paper reproduction ({time.strftime('%Y-%m-%d %H:%M')}, {X.environment_note()})", ""]
+    if not args.no_figures:
+        summaries = {}
+        for n in (int(x) for x in args.figures.split(",")):
+            t0 = time.monotonic()
+            print(f"[paper] Fig. {n} through the {args.backend} backend ...", flush=True)
+            summaries[n] = X.run_figure(n, out / f"fig{n}", args.backend, args.domain_id, args.sensing)
+            print(f"[paper] Fig. {n}: reached_goal {summaries[n]['reached_goal']}, "
+                  f"{time.monotonic() - t0:.0f} s", flush=True)
+        results["figures"] = summaries
+        md += ["## Figures 3-6", "", *X.figure_table(summaries), ""]
+    if not args.no_sweeps:
+        t0 = time.monotonic()
+        print(f"[paper] sweeps in-process ({args.sensing} sensing, {args.workers} at once) ...", flush=True)
+        points = X.run_sweeps(args.sensing, args.workers, args.quick)
+        X.plot_sweeps(points, out)
+        print(f"[paper] sweeps: {len(points)} runs, {time.monotonic() - t0:.0f} s", flush=True)
+        sc = X.load_scenario(X.figure_config(5))
+        curve = X.range_error_curve(sc, np.round(np.arange(0.20, 2.5001, 0.01), 3))
+        X.plot_range_error(curve, out / "range_error.png")
+        results["sweeps"], results["range_error"] = points, curve
+        md += ["## Sweeps (in-process simulator, Fig. 4 setting)", "", *X.sweep_table(points), "",
+               "## Range error against distance (Fig. 5 camera)", "", *X.range_table(curve), ""]
+    X.write_json(out / "results.json", results)
+    (out / "results.md").write_text("\n".join(md) + "\n", encoding="utf-8")
+    print(f"[paper] wrote {out / 'results.md'}")
+    if args.docs:
+        copy_for_docs(out, Path(args.docs))
+    return 0
+
+
+DOC_FIGURES = [("fig{n}/analysis/paths.png", "fig{n}_paths.png"), ("fig{n}/analysis/distances.png",
+                                                                   "fig{n}_distances.png")]
+
+
+def copy_for_docs(out: Path, docs: Path) -> None:
+    docs.mkdir(parents=True, exist_ok=True)
+    for n in X.FIGURES:
+        for src, dst in DOC_FIGURES:
+            if (out / src.format(n=n)).exists():
+                shutil.copy(out / src.format(n=n), docs / dst.format(n=n))
+    for name in ("sweep_vbar.png", "sweep_frame_rate.png", "sweep_delay.png", "range_error.png", "results.md"):
+        if (out / name).exists():
+            shutil.copy(out / name, docs / name)
+    print(f"[paper] copied the figures into {docs}")
+
+
+if __name__ == "__main__":
+    random.seed()
+    sys.exit(main())

@@ -1,0 +1,297 @@
+"""The paper's experiments: Figs. 3-6 end to end, the delay/quantisation sweeps, range error against eq. (11).
+
+Run by ``scripts/reproduce_paper.py`` (see docs/RESULTS.md for what it found).
+
+- Figures: each ``config/paper_fig<N>.yaml`` runs through the ROS system
+  (``scripts/run_swarm.py``, which records a bag and analyses it) or through the
+  in-process simulator (``core.simulator``; its run is written as a bag with
+  ``recording.simbag`` and analysed by the same ``recording.analysis``). Either
+  way the figures and numbers come from the bag.
+- Sweeps use the in-process simulator: it runs the same lock-step loop as the
+  ROS system (``core.simulator`` docstring; the ROS tests check they agree), in
+  a fraction of the time, two runs at once.
+- Range error: the renderer draws a robot straight ahead at distance d, the
+  depth estimator measures it; the error is compared with eq. (11), the range
+  change of one pixel of image height at that distance.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from swarm_formation.core.scenario import Scenario, load_scenario, one_pixel_range_error
+
+REPO = Path(__file__).resolve().parents[2]
+FIGURES = (3, 4, 5, 6)
+VBARS_MPS = (0.1, 0.25, 0.5, 0.75, 1.0)
+FRAME_RATES_HZ = (5, 10, 25, 50, 100)
+DELAYS_S = (0.0, 0.02, 0.04, 0.08)
+SWEEP_BASE = 4  # Fig. 4: 25 fps, 20 ms delay, vbar 1 m/s, no obstacles
+
+
+def figure_config(n: int) -> Path:
+    return REPO / "config" / f"paper_fig{n}.yaml"
+
+
+def ros_available() -> bool:
+    """True when rclpy imports and the launcher is there."""
+    try:
+        import rclpy  # noqa: F401
+    except ImportError:
+        return False
+    return (REPO / "scripts" / "run_swarm.py").exists()
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def run_figure(n: int, out: Path, backend: str, domain_id: int | None = None, sensing: str | None = None) -> dict:
+    """Run Fig. n into ``out`` (bag in out/bag, analysis in out/analysis); returns the bag's summary."""
+    from swarm_formation.recording.analysis import analyze
+
+    out.mkdir(parents=True, exist_ok=True)
+    if backend == "ros":
+        argv = [sys.executable, str(REPO / "scripts" / "run_swarm.py"), "--config", str(figure_config(n)),
+                "--out", str(out)]
+        if domain_id is not None:
+            argv += ["--domain-id", str(domain_id)]
+        with open(out / "run_swarm.log", "w", encoding="utf-8") as log:
+            code = subprocess.run(argv, stdout=log, stderr=subprocess.STDOUT, cwd=REPO).returncode
+        if not (out / "analysis" / "summary.json").exists():
+            raise RuntimeError(f"Fig. {n}: run_swarm.py exited {code} without an analysed bag; see {out}/run_swarm.log")
+        summary = json.loads((out / "analysis" / "summary.json").read_text())
+    else:
+        from swarm_formation.core.simulator import simulate
+        from swarm_formation.recording.simbag import write_sim_bag
+
+        sc = _with_sensing(load_scenario(figure_config(n)), sensing)
+        bag = out / "bag"
+        if bag.exists():
+            import shutil
+
+            shutil.rmtree(bag)
+        write_sim_bag(simulate(sc), bag)
+        summary = analyze(bag, out / "analysis")
+    summary["backend"] = backend
+    return summary
+
+
+def _with_sensing(sc: Scenario, sensing: str | None) -> Scenario:
+    if sensing in (None, "camera"):
+        return sc
+    return replace(sc, sensing=replace(sc.sensing, mode="ideal", quantize=sensing == "quantized"))
+
+
+# --------------------------------------------------------------------------- sweeps
+
+
+def sweep_scenario(vbar_mps: float, frame_rate_hz: float, delay_s: float, sensing: str | None) -> Scenario:
+    """Fig. 4's scenario at another vbar, frame rate or delay; the duration grows as the leader slows."""
+    sc = load_scenario(figure_config(SWEEP_BASE))
+    path_m = float(np.linalg.norm(sc.goal_leader - sc.robot(sc.formation.leader).start[:2]))
+    duration = max(sc.timing.duration_s, 1.5 * path_m / (sc.control.sigma_l * vbar_mps) + 10.0)
+    sc = replace(sc, control=replace(sc.control, vbar_mps=vbar_mps),
+                 timing=replace(sc.timing, frame_rate_hz=float(frame_rate_hz), delay_s=float(delay_s),
+                                duration_s=duration))
+    return _with_sensing(sc, sensing)
+
+
+def _sweep_point(args: tuple[str, float, float, float, float, str | None]) -> dict:
+    from swarm_formation.core.simulator import simulate
+
+    name, value, vbar, rate, delay, sensing = args
+    r = simulate(sweep_scenario(vbar, rate, delay, sensing))
+    s = r.summary
+    _, _, c = r.log.arrays()
+    dc = np.linalg.norm(np.diff(c[:, :, :2], axis=0), axis=2)  # (N-1, M) command change per frame
+    return {"sweep": name, "value": value, "vbar_mps": vbar, "frame_rate_hz": rate, "delay_s": delay,
+            "reached_goal": s["reached_goal"], "sim_time_s": s["sim_time_s"],
+            "final_error_m": s["final_position_error_m"]["max"],
+            "worst_distance_error_m": max(e["max"] for e in s["distance_error_m"].values()),
+            "chatter": float(dc.mean() / vbar) if dc.size else 0.0, "collisions": s["collisions"]}
+
+
+def sweep_points(sensing: str | None, quick: bool = False) -> list[tuple]:
+    """Every (sweep, value, vbar, frame rate, delay, sensing) to run."""
+    base = load_scenario(figure_config(SWEEP_BASE))
+    v0, f0, d0 = base.control.vbar_mps, base.timing.frame_rate_hz, base.timing.delay_s
+    pick = (lambda xs: xs[::2]) if quick else (lambda xs: xs)
+    pts = [("vbar", v, v, f0, d0, sensing) for v in pick(VBARS_MPS)]
+    pts += [("frame_rate", f, v0, f, d0, sensing) for f in pick(FRAME_RATES_HZ)]
+    pts += [("delay", d, v0, f0, d, sensing) for d in pick(DELAYS_S)]
+    return pts
+
+
+def run_sweeps(sensing: str | None, workers: int = 2, quick: bool = False) -> list[dict]:
+    """All sweep points through the in-process simulator, ``workers`` at once."""
+    pts = sweep_points(sensing, quick)
+    if workers <= 1:
+        return [_sweep_point(p) for p in pts]
+    with ProcessPoolExecutor(max_workers=workers) as ex:
+        return list(ex.map(_sweep_point, pts))
+
+
+# --------------------------------------------------------------------------- range error
+
+
+def range_error_curve(sc: Scenario, distances_m: np.ndarray, target_id: int | None = None,
+                      noise_std: float = 4.0, noise_seed: int = 0) -> dict:
+    """Estimated range of a robot straight ahead at each distance (renderer + estimator), and eq. (11).
+
+    Returns arrays ``distance_m``; ``estimate_m`` (clean frames; nan where not detected);
+    ``noisy_m`` (frames with Gaussian pixel noise of ``noise_std`` levels); ``quantized_m`` (the
+    marker's image height rounded to whole pixels, as eq. (11) assumes); ``bound_m`` (eq. (11) at
+    the image height a_y H / z of the marker's near face at depth z).
+    """
+    from swarm_formation.core.camera import PinholeCamera
+    from swarm_formation.core.estimator import DepthEstimator
+    from swarm_formation.core.renderer import Renderer
+
+    ids = sc.robot_ids
+    observer, target = ids[0], target_id if target_id is not None else ids[1]
+    renderer = Renderer(PinholeCamera.from_spec(sc.camera), sc.camera.mount_height_m, list(sc.robots),
+                        [], sc.obstacle_height_m, sc.obstacle_color_bgr)
+    est = DepthEstimator.from_scenario(sc)
+    n_obs, n_tgt = ids.index(observer), ids.index(target)
+    spec = sc.robot(target)
+    far = np.array([[-100.0 - 10 * k, 50.0] for k in range(len(ids))])  # every other robot out of view
+    rng = np.random.default_rng(noise_seed)
+    fy, H = sc.camera.fy_px, spec.marker_height_m
+    out = {"estimate_m": [], "noisy_m": [], "quantized_m": [], "bound_m": []}
+    for d in distances_m:
+        xy = far.copy()
+        xy[n_obs] = (0.0, 0.0)
+        xy[n_tgt] = (d, 0.0)
+        for key, kw in (("estimate_m", {}), ("noisy_m", {"rng": rng, "noise_std": noise_std})):
+            image = renderer.render(xy[n_obs], 0.0, xy, exclude_index=n_obs, **kw)
+            dets = [x for x in est.estimate(image, 0.0, 0.0) if x.kind == "robot" and x.robot_id == target]
+            out[key].append(dets[0].range_m if dets else math.nan)
+        z_near = d - spec.radius_m
+        h_px = fy * H / z_near
+        out["quantized_m"].append(fy * H / max(1.0, round(h_px)) + spec.radius_m)  # whole-pixel heights
+        out["bound_m"].append(one_pixel_range_error(fy, H, h_px))
+    return {"distance_m": np.asarray(distances_m, dtype=float), **{k: np.asarray(v) for k, v in out.items()},
+            "noise_std": noise_std, "observer": observer, "target": target, "marker_height_m": H, "fy_px": fy}
+
+
+# --------------------------------------------------------------------------- figures of the sweeps
+
+
+def plot_sweeps(points: list[dict], out: Path) -> list[Path]:
+    """One figure per sweep: final error and worst distance error against the swept value."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = {"vbar": ("vbar (m/s)", 1.0), "frame_rate": ("frame rate (Hz)", 1.0), "delay": ("delay (ms)", 1000.0)}
+    paths = []
+    for name, (xlabel, scale) in labels.items():
+        pts = sorted((p for p in points if p["sweep"] == name), key=lambda p: p["value"])
+        if not pts:
+            continue
+        x = np.array([p["value"] for p in pts]) * scale
+        fig, ax = plt.subplots(figsize=(6, 3.6))
+        ax.plot(x, [p["final_error_m"] for p in pts], "o-", label="final position error (leader, A2)")
+        ax.plot(x, [p["worst_distance_error_m"] for p in pts], "s-", label="worst |d_ij - d| over the run")
+        for xi, p in zip(x, pts):
+            if not p["reached_goal"]:
+                ax.annotate("not reached", (xi, p["final_error_m"]), fontsize=7, textcoords="offset points",
+                            xytext=(3, 4))
+        ax.set_yscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("error (m)")
+        ax.set_title(f"Fig. 4 setting, swept {xlabel.split(' (')[0]}")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = out / f"sweep_{name}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def plot_range_error(curve: dict, path: Path) -> Path:
+    """|estimate - d| against d beside the eq. (11) one-pixel bound."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d, b = curve["distance_m"], curve["bound_m"]
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    ax.semilogy(d, b, "-", color="k", lw=1.2, label="eq. (11): one pixel of image height")
+    ax.semilogy(d, np.abs(curve["quantized_m"] - d), "-", lw=0.8, alpha=0.7, label="whole-pixel height (model)")
+    ax.semilogy(d, np.abs(curve["noisy_m"] - d), ".", ms=3,
+                label=f"estimator, pixel noise std {curve['noise_std']:g}")
+    ax.semilogy(d, np.abs(curve["estimate_m"] - d), ".", ms=3, label="estimator, clean frames")
+    ax.set_xlabel("distance d (m)")
+    ax.set_ylabel("range error (m)")
+    ax.set_title(f"Range error, marker H = {curve['marker_height_m']:g} m, a_y = {curve['fy_px']:.0f} px")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def write_json(path: Path, doc) -> None:
+    def default(x):
+        if isinstance(x, np.ndarray):
+            return x.tolist()
+        if isinstance(x, (np.floating, np.integer)):
+            return x.item()
+        raise TypeError(type(x))
+
+    path.write_text(json.dumps(doc, indent=2, default=default) + "\n", encoding="utf-8")
+
+
+def figure_table(summaries: dict[int, dict]) -> list[str]:
+    """Markdown rows of the figures' results."""
+    rows = ["| figure | backend | sensing | reached goal | sim time (s) | final error (m) | worst distance error (m) "
+            "| min robot distance (m) | min obstacle clearance (m) | collisions |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+    for n, s in sorted(summaries.items()):
+        fe = (s.get("final_position_error_m") or {}).get("max", math.nan)
+        wd = max(e["max"] for e in s["distance_error_m"].values())
+        oc = s.get("min_obstacle_clearance_m")
+        rows.append(f"| Fig. {n} | {s.get('backend')} | {s.get('sensing', '?')} | {s['reached_goal']} | "
+                    f"{s['sim_time_s']:.2f} | {fe:.4f} | {wd:.4f} | {s['min_robot_distance_m']:.3f} | "
+                    f"{'-' if oc is None else f'{oc:.3f}'} | {s['collisions']} |")
+    return rows
+
+
+def sweep_table(points: list[dict]) -> list[str]:
+    rows = ["| sweep | vbar (m/s) | frame rate (Hz) | delay (ms) | reached goal | final error (m) "
+            "| worst distance error (m) | chatter |", "|---|---|---|---|---|---|---|---|"]
+    for p in points:
+        rows.append(f"| {p['sweep']} | {p['vbar_mps']:g} | {p['frame_rate_hz']:g} | {p['delay_s'] * 1000:g} | "
+                    f"{p['reached_goal']} | {p['final_error_m']:.4f} | {p['worst_distance_error_m']:.4f} | "
+                    f"{p['chatter']:.3f} |")
+    return rows
+
+
+def range_table(curve: dict, at_m=(0.25, 0.5, 1.0, 1.5, 2.0)) -> list[str]:
+    rows = [f"| d (m) | error, clean frames (mm) | error, noise std {curve['noise_std']:g} (mm) "
+            "| error, whole-pixel height (mm) | eq. (11) bound (mm) |", "|---|---|---|---|---|"]
+    for d in at_m:
+        k = int(np.argmin(np.abs(curve["distance_m"] - d)))
+        dd = curve["distance_m"][k]
+        err = [1000 * abs(curve[key][k] - dd) for key in ("estimate_m", "noisy_m", "quantized_m")]
+        rows.append(f"| {dd:.2f} | {err[0]:.1f} | {err[1]:.1f} | {err[2]:.1f} | {1000 * curve['bound_m'][k]:.1f} |")
+    return rows
+
+
+def environment_note() -> str:
+    return f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs"
