@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -35,7 +36,8 @@ FIGURES = (3, 4, 5, 6)
 VBARS_MPS = (0.1, 0.25, 0.5, 0.75, 1.0)
 FRAME_RATES_HZ = (5, 10, 25, 50, 100)
 DELAYS_S = (0.0, 0.02, 0.04, 0.08)
-SWEEP_BASE = 4  # Fig. 4: 25 fps, 20 ms delay, vbar 1 m/s, no obstacles
+SWEEP_BASE = 4
+FIGURE_TIMEOUT_S = 1200  # a ROS run that takes longer is interrupted (and its partial bag analysed)  # Fig. 4: 25 fps, 20 ms delay, vbar 1 m/s, no obstacles
 
 
 def figure_config(n: int) -> Path:
@@ -65,7 +67,12 @@ def run_figure(n: int, out: Path, backend: str, domain_id: int | None = None, se
         if domain_id is not None:
             argv += ["--domain-id", str(domain_id)]
         with open(out / "run_swarm.log", "w", encoding="utf-8") as log:
-            code = subprocess.run(argv, stdout=log, stderr=subprocess.STDOUT, cwd=REPO).returncode
+            proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, cwd=REPO, start_new_session=True)
+            try:
+                code = proc.wait(timeout=FIGURE_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                proc.send_signal(signal.SIGINT)  # the launcher stops its nodes and closes the bag
+                code = proc.wait(timeout=60)
         if not (out / "analysis" / "summary.json").exists():
             raise RuntimeError(f"Fig. {n}: run_swarm.py exited {code} without an analysed bag; see {out}/run_swarm.log")
         summary = json.loads((out / "analysis" / "summary.json").read_text())

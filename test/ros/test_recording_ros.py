@@ -34,8 +34,19 @@ FIG5 = ROOT / "config" / "paper_fig5.yaml"
 MAX_LOSS_S = 1.0  # the requirement: at most about the last second is lost
 
 
+def free_domain() -> int:
+    """A domain id in 200..230 that no participant on this machine holds (another run there would mix in)."""
+    from swarm_formation.launcher.processes import domain_in_use
+
+    for _ in range(100):
+        d = random.randint(200, 230)
+        if not domain_in_use(d):
+            return d
+    raise RuntimeError("no free ROS domain in 200..230")
+
+
 def ros_env() -> dict[str, str]:
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(random.randint(200, 230)),
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(free_domain()),
                PYTHONUNBUFFERED="1")
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     return env
@@ -143,8 +154,10 @@ def check_loss(src: Path, bag: Path, at_signal_ns: int, what: str) -> float:
     first_missing_ns = min((m.log_time_ns for m in missing), default=None)
     last_ns = max(t for _, t in got)
     loss_s = max(0.0, (at_signal_ns - last_ns) / 1e9)
+    early = sorted({(m.topic, m.log_time_ns / 1e9) for m in missing if m.log_time_ns < last_ns})
     print(f"{what}: signal at log time {at_signal_ns / 1e9:.3f} s, last recorded {last_ns / 1e9:.3f} s "
-          f"(lost {loss_s:.3f} s), first missing {None if first_missing_ns is None else first_missing_ns / 1e9}")
+          f"(lost {loss_s:.3f} s), first missing {None if first_missing_ns is None else first_missing_ns / 1e9}, "
+          f"missing before the last recorded: {early[:6]}")
     if first_missing_ns is not None:
         assert first_missing_ns >= at_signal_ns - MAX_LOSS_S * 1e9
     return loss_s
