@@ -24,6 +24,7 @@ from visualization_msgs.msg import MarkerArray
 from swarm_formation.core.errors import CameraError
 from swarm_formation.nodes import conversions as cv
 from swarm_formation.nodes.common import StampMatcher, convert, publisher_qos, run_node, subscription_qos
+from swarm_formation.nodes.image_cdr import cdr_to_image
 from swarm_formation.nodes.params import ESTIMATOR_PARAMS, EstimatorConfig, declare, estimator_config
 
 
@@ -50,7 +51,10 @@ class DepthEstimatorNode(Node):
         self.pan_from_joint = cfg.camera.pan != "fixed"
         self.matcher = StampMatcher(("pan",), timeout_s=0.0 if cfg.lockstep else 0.2)
         self.pub = self.create_publisher(MarkerArray, "detections", publisher_qos(cfg.lockstep))
-        self.create_subscription(Image, "camera/image_raw", self.on_image, subscription_qos(cfg.lockstep, depth=2))
+        # raw=True: the frame's CDR bytes, read as a zero-copy numpy view (image_cdr) instead of
+        # rclpy's 0.3 ms copy into a message object.
+        self.create_subscription(Image, "camera/image_raw", self.on_image, subscription_qos(cfg.lockstep, depth=2),
+                                 raw=True)
         if cfg.use_camera_info:
             self.create_subscription(CameraInfo, "camera/camera_info", self.on_camera_info,
                                      subscription_qos(cfg.lockstep, depth=2))
@@ -80,16 +84,21 @@ class DepthEstimatorNode(Node):
         if yaw is not None:
             self._answer(self.matcher.add_side("pan", cv.stamp_key(msg.header.stamp), yaw))
 
-    def on_image(self, msg: Image) -> None:
+    def on_image(self, data: bytes) -> None:
+        try:
+            msg = cdr_to_image(data)
+        except ValueError as exc:
+            self.get_logger().warning(f"camera/image_raw: {exc}; skipped", throttle_duration_sec=1.0)
+            return
         if self.pan_from_joint:
-            self._answer(self.matcher.add_primary(cv.stamp_key(msg.header.stamp), msg))
+            self._answer(self.matcher.add_primary(msg.stamp_ns, msg))
         else:
             self._answer([(msg, {"pan": self.cfg.camera_yaw_rad})])
 
     def _answer(self, pairs) -> None:
         for msg, side in pairs:
             yaw = side["pan"]
-            stamp_s = cv.from_stamp(msg.header.stamp)
+            stamp_s = msg.stamp_s
             dets = []
             if self.estimator is None:
                 self.get_logger().warning("camera/image_raw: no camera_info yet; answered with no detections",
@@ -99,7 +108,7 @@ class DepthEstimatorNode(Node):
                                           throttle_duration_sec=2.0)
             else:
                 try:
-                    dets = self.estimator.estimate(cv.msg_to_image(msg), float(yaw), stamp_s=stamp_s)
+                    dets = self.estimator.estimate(msg.image, float(yaw), stamp_s=stamp_s)
                 except (ValueError, CameraError) as exc:
                     # Still answer: the controller (and the lock-step world) expects one message per frame.
                     self.get_logger().warning(f"camera/image_raw: {exc}; answered with no detections",

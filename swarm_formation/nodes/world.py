@@ -52,6 +52,7 @@ from swarm_formation.core.scenario import Scenario, load_scenario
 from swarm_formation.core.world import World
 from swarm_formation.nodes import conversions as cv
 from swarm_formation.nodes.common import convert, lockstep_qos, publisher_qos, subscription_qos
+from swarm_formation.nodes.image_cdr import image_to_cdr
 from swarm_formation.nodes.params import declare
 
 WORLD_PARAMS = {
@@ -294,7 +295,8 @@ class WorldNode(Node):
                 p["pan"].publish(cv.pan_msg(yaw, t_k))
             if self.camera:
                 p["info"].publish(cv.camera_info_msg(self.sc.camera, t_k, f"robot{rid}/camera"))
-                p["image"].publish(cv.image_to_msg(w.render(rid), t_k, f"robot{rid}/camera"))
+                # CDR bytes built directly: rclpy's serializer costs 0.6 ms per 755 KB frame.
+                p["image"].publish(image_to_cdr(w.render(rid), t_k, f"robot{rid}/camera"))
             else:
                 heights = {r.id: r.marker_height_m for r in self.sc.robots}
                 p["dets"].publish(cv.detections_to_msg(w.ideal_detections(rid, t_k), t_k, base, heights,
