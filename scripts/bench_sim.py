@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
 """Benchmark: in-process simulator speed against real time (prints; never fails).
 
-    python scripts/bench_sim.py [--config config/paper_fig6.yaml] [--repeats 3] [--duration S]
+    python scripts/bench_sim.py [--config config/paper_fig6.yaml] [--repeats 3] [--duration S] [--lanes 1,2]
 
 Runs the scenario closed loop with rendering and estimation on (the camera
-pipeline), and with ideal sensing, and prints the median real-time factor
-(simulated seconds per wall second) of the repeats.
+pipeline) in one process and with the frames spread over several processes
+("lanes", one per core by default), and with ideal sensing, and prints the
+median real-time factor (simulated seconds per wall second) of the repeats.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from dataclasses import replace
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from swarm_formation.core.scenario import load_scenario  # noqa: E402
-from swarm_formation.core.simulator import simulate  # noqa: E402
+from swarm_formation.core.simulator import default_lanes, simulate  # noqa: E402
 
 
 def main() -> int:
@@ -27,6 +28,7 @@ def main() -> int:
     ap.add_argument("--config", default="config/paper_fig6.yaml")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--duration", type=float, help="override duration_s (s)")
+    ap.add_argument("--lanes", help="comma-separated lane counts of the camera runs (default: 1 and one per core)")
     args = ap.parse_args()
     sc = load_scenario(args.config)
     if args.duration:
@@ -34,13 +36,16 @@ def main() -> int:
     frames = len(sc.robots) * sc.timing.frame_rate_hz
     print(f"scenario {sc.name}: M = {len(sc.robots)}, {sc.timing.frame_rate_hz:g} fps "
           f"({frames:g} frames per simulated second), {len(sc.obstacles)} obstacles")
-    for sensing in ("camera", "ideal"):
+    lanes = [int(x) for x in args.lanes.split(",")] if args.lanes else sorted({1, default_lanes(sc)})
+    runs = [("camera", n) for n in lanes] + [("ideal", 1)]
+    for sensing, n in runs:
         rtf, sim_t = [], []
         for _ in range(args.repeats):
-            s = simulate(sc, sensing=sensing).summary
+            s = simulate(sc, sensing=sensing, lanes=n).summary
             rtf.append(s["real_time_factor"])
             sim_t.append(s["sim_time_s"])
-        print(f"{sensing:>6}: median real-time factor {statistics.median(rtf):7.1f} x "
+        label = f"{sensing}, {n} lane{'s' if n > 1 else ''}" if sensing == "camera" else sensing
+        print(f"{label:>16}: median real-time factor {statistics.median(rtf):7.1f} x "
               f"(runs: {', '.join(f'{x:.1f}' for x in rtf)}; simulated {statistics.median(sim_t):.1f} s, "
               f"reached goal: {s['reached_goal']})")
     return 0

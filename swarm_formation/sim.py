@@ -32,6 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="override the scenario's seed")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--lanes", type=int,
+                   help="processes that render and estimate camera frames (default: one per core, at most one "
+                        "per robot); the results do not depend on it")
     return p
 
 
@@ -52,12 +55,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.sensing or args.quantize:
         sc = replace(sc, sensing=replace(sc.sensing, mode=args.sensing or sc.sensing.mode,
                                          quantize=args.quantize or sc.sensing.quantize))
-    from swarm_formation.core.simulator import simulate
+    from swarm_formation.core.simulator import default_lanes, simulate
 
+    if args.lanes is not None and args.lanes < 1:
+        print(f"error: --lanes must be >= 1, got {args.lanes}", file=sys.stderr)
+        return 2
+    lanes = args.lanes or default_lanes(sc)
     if not args.quiet:
         for line in vision_report(sc):
             print(f"[vision] {line}")
-    result = simulate(sc, progress=None if args.quiet else _progress(sc))
+    result = simulate(sc, progress=None if args.quiet else _progress(sc), lanes=lanes)
     write_outputs(result, args.out, plots=not args.no_plots)
     s = result.summary
     print(json.dumps({k: s[k] for k in ("reached_goal", "sim_time_s", "wall_time_s", "real_time_factor",

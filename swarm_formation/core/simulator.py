@@ -7,15 +7,19 @@ It runs exactly the lock-step loop the ROS system runs (``nodes/world.py``):
         for each robot i:                        # what robot i's own nodes do
             image  = world.render(i)             # camera driver
             dets   = estimator_i.estimate(image) # depth_estimator node
+        for each robot i:
             cmd    = controller_i.update(t_k, world.odom(i), dets)   # controller node
             pan    = pan_for_controller(...)     # controller node, camera pan 'tracking'
             world.command(i, cmd, t_k, pan)      # applied at t_k + delay
 
-so for the same scenario and seed both give the same trajectories.
+so for the same scenario and seed both give the same trajectories. With
+``lanes > 1`` the frames of some robots are rendered and estimated in worker
+processes (the machine's other cores); that changes the speed, not the result.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -65,11 +69,119 @@ def build_pipeline(sc: Scenario, sensing: str):
     return estimators, controllers
 
 
+class PerceptionPool:
+    """Renders and estimates some robots' frames in worker processes, one lane per core.
+
+    Robot ``rid`` always goes to the same lane, which keeps that camera's noise
+    stream (``world.camera_noise_rng``), so the detections are exactly those of a
+    single-process run. The calling process keeps lane 0 for itself.
+    """
+
+    def __init__(self, sc: Scenario, lanes: int) -> None:
+        import multiprocessing as mp
+
+        ids = list(sc.robot_ids)
+        self.lanes = [ids[n::lanes] for n in range(lanes)]
+        methods = mp.get_all_start_methods()
+        ctx = mp.get_context("fork" if "fork" in methods else "spawn")
+        self.conns, self.procs = [], []
+        for rids in self.lanes[1:]:
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_perception_lane, args=(child, sc, rids), daemon=True)
+            proc.start()
+            child.close()
+            self.conns.append(parent)
+            self.procs.append(proc)
+
+    @property
+    def own(self) -> list[int]:
+        """The robots the calling process renders itself."""
+        return self.lanes[0]
+
+    def submit(self, t_k: float, world: World) -> None:
+        """Send every worker the state it renders frame ``t_k`` from."""
+        for conn, rids in zip(self.conns, self.lanes[1:]):
+            views = {rid: (world.camera_yaw_world(rid), world.camera_yaw_body(rid)) for rid in rids}
+            conn.send((t_k, world.poses.copy(), views))
+
+    def collect(self) -> dict[int, list]:
+        """The workers' detections of the frame submitted last."""
+        out: dict[int, list] = {}
+        for conn in self.conns:
+            reply = conn.recv()
+            if isinstance(reply, BaseException):
+                raise reply
+            out.update(reply)
+        return out
+
+    def close(self) -> None:
+        for conn in self.conns:
+            try:
+                conn.send(None)
+                conn.close()
+            except OSError:
+                pass
+        for proc in self.procs:
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.kill()
+
+
+def _perception_lane(conn, sc: Scenario, rids: list[int]) -> None:
+    """A worker: for each frame it is sent, the robots' camera frames and their detections."""
+    from swarm_formation.core.estimator import DepthEstimator
+    from swarm_formation.core.world import build_renderer, camera_noise_rng
+
+    renderer = build_renderer(sc)
+    estimators = {rid: DepthEstimator.from_scenario(sc) for rid in rids}
+    rngs = {rid: camera_noise_rng(sc.seed, rid) for rid in rids}
+    index = {rid: n for n, rid in enumerate(sc.robot_ids)}
+    noise = sc.camera.noise_std
+    while True:
+        msg = conn.recv()
+        if msg is None:
+            return
+        t_k, poses, views = msg
+        try:
+            out = {}
+            for rid in rids:
+                n = index[rid]
+                yaw_world, yaw_body = views[rid]
+                image = renderer.render(poses[n, :2], yaw_world, poses[:, :2], exclude_index=n,
+                                        rng=rngs[rid] if noise > 0 else None, noise_std=noise)
+                out[rid] = estimators[rid].estimate(image, yaw_body, stamp_s=t_k)
+            conn.send(out)
+        except Exception as exc:  # noqa: BLE001 - hand it to the caller, who raises it
+            conn.send(exc)
+
+
+def default_lanes(sc: Scenario) -> int:
+    """As many perception lanes as cores (at most one per robot)."""
+    return max(1, min(os.cpu_count() or 1, len(sc.robots)))
+
+
 def simulate(sc: Scenario, *, sensing: str | None = None, progress: ProgressFn | None = None,
-             progress_every_s: float = 1.0, stop_at_goal: bool = True) -> SimResult:
-    """Run the scenario closed loop and return its logs and summary."""
+             progress_every_s: float = 1.0, stop_at_goal: bool = True, lanes: int = 1) -> SimResult:
+    """Run the scenario closed loop and return its logs and summary.
+
+    ``lanes`` > 1 renders and estimates the camera frames in that many processes
+    (this one and ``lanes - 1`` workers); the results do not depend on it.
+    """
     world = World(sc, sensing=sensing)
+    camera = world.sensing == "camera"
+    pool = PerceptionPool(sc, lanes) if camera and lanes > 1 else None
+    try:
+        return _run(sc, world, pool, progress, progress_every_s, stop_at_goal)
+    finally:
+        if pool is not None:
+            pool.close()
+
+
+def _run(sc: Scenario, world: World, pool: PerceptionPool | None, progress: ProgressFn | None,
+         progress_every_s: float, stop_at_goal: bool) -> SimResult:
+    camera = world.sensing == "camera"
     estimators, controllers = build_pipeline(sc, world.sensing)
+    own = pool.own if pool is not None else list(sc.robot_ids)
     log = TrajectoryLog(sc.robot_ids)
     ranges = RangeLog()
     status: dict[int, list[str]] = {rid: [] for rid in sc.robot_ids}
@@ -88,12 +200,21 @@ def simulate(sc: Scenario, *, sensing: str | None = None, progress: ProgressFn |
         if stop_at_goal and monitor.update(t_k, truth):
             reached = True
             break
-        for rid in sc.robot_ids:
-            if world.sensing == "camera":
+        # Every robot's sensing of frame k, then every robot's control: each robot's
+        # controller sees only its own detections, so the order changes nothing.
+        if pool is not None:
+            pool.submit(t_k, world)
+        detections = {}
+        for rid in own:
+            if camera:
                 image = world.render(rid)
-                dets = estimators[rid].estimate(image, world.camera_yaw_body(rid), stamp_s=t_k)
+                detections[rid] = estimators[rid].estimate(image, world.camera_yaw_body(rid), stamp_s=t_k)
             else:
-                dets = world.ideal_detections(rid, t_k)
+                detections[rid] = world.ideal_detections(rid, t_k)
+        if pool is not None:
+            detections.update(pool.collect())
+        for rid in sc.robot_ids:
+            dets = detections[rid]
             _log_ranges(ranges, world, rid, dets, t_k)
             ctrl = controllers[rid]
             odom = world.odom(rid)

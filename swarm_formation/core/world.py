@@ -96,7 +96,9 @@ class World:
         self.pan = np.array([r.camera_yaw_rad for r in scenario.robots], dtype=float)
         self.pending: list[list[_Pending]] = [[] for _ in self.ids]
         self.t_s = 0.0
-        self.rng = np.random.default_rng(scenario.seed)
+        # One noise stream per robot's camera: frames of different robots may then be
+        # rendered in any order or in parallel and still be the same for a seed.
+        self.rngs = {rid: camera_noise_rng(scenario.seed, rid) for rid in self.ids}
         self.collisions: list[CollisionEvent] = []
         self._in_contact: set[tuple[str, int, int]] = set()
         self.min_robot_distance_m = math.inf
@@ -225,21 +227,15 @@ class World:
     def renderer(self):
         """The frame renderer (built on first use: ideal sensing needs none)."""
         if self._renderer is None:
-            from swarm_formation.core.camera import PinholeCamera
-            from swarm_formation.core.renderer import Renderer
-
-            sc = self.scenario
-            self._renderer = Renderer(
-                PinholeCamera.from_spec(sc.camera), sc.camera.mount_height_m, list(sc.robots),
-                [(o.center, o.radius_m) for o in sc.obstacles], sc.obstacle_height_m, sc.obstacle_color_bgr)
+            self._renderer = build_renderer(self.scenario)
         return self._renderer
 
     def render(self, robot_id: int) -> np.ndarray:
-        """The robot's camera frame now (HxWx3 uint8 BGR). Draws pixel noise from the world's generator."""
+        """The robot's camera frame now (HxWx3 uint8 BGR). Draws pixel noise from that camera's generator."""
         n = self.index[robot_id]
         cam = self.scenario.camera
         return self.renderer.render(self.poses[n, :2], self.camera_yaw_world(robot_id), self.poses[:, :2],
-                                    exclude_index=n, rng=self.rng if cam.noise_std > 0 else None,
+                                    exclude_index=n, rng=self.rngs[robot_id] if cam.noise_std > 0 else None,
                                     noise_std=cam.noise_std)
 
     def ideal_detections(self, robot_id: int, stamp_s: float) -> list[Detection]:
@@ -273,6 +269,20 @@ class World:
     def ground_truth(self) -> np.ndarray:
         """World poses (M, 3), robots in scenario order."""
         return self.poses.copy()
+
+
+def build_renderer(sc: Scenario):
+    """The scenario's renderer: every robot and obstacle, the scenario's camera."""
+    from swarm_formation.core.camera import PinholeCamera
+    from swarm_formation.core.renderer import Renderer
+
+    return Renderer(PinholeCamera.from_spec(sc.camera), sc.camera.mount_height_m, list(sc.robots),
+                    [(o.center, o.radius_m) for o in sc.obstacles], sc.obstacle_height_m, sc.obstacle_color_bgr)
+
+
+def camera_noise_rng(seed: int, robot_id: int) -> np.random.Generator:
+    """The pixel-noise generator of one robot's camera for a scenario seed."""
+    return np.random.default_rng([seed, robot_id])
 
 
 def _quantize(range_m: float, psi: float, radius: float, height: float, fx: float, fy: float) -> tuple[float, float]:

@@ -139,7 +139,8 @@ def test_graph_isolation_then_sigint_stops_everything(tmp_path, domain_id):
     assert "interrupted by SIGINT" in run.output
     info = json.loads((out / "launcher.json").read_text())
     pids = [p["pid"] for p in info["processes"].values()]
-    assert len(pids) == 9
+    assert sorted(info["processes"]) == sorted(
+        ["world", "recorder"] + [f"robot{i}/{n}" for i in range(1, 5) for n in ("depth_estimator", "controller")])
     assert not [p for p in pids if pid_alive(p)], "orphaned node processes"
 
 
