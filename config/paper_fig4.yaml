@@ -6,7 +6,7 @@ seed: 4
 kinematics: single_integrator
 sensing: {mode: camera}
 timing:
-  physics_dt_s: 0.002
+  physics_dt_s: 0.005
   frame_rate_hz: 25
   delay_s: 0.02
   duration_s: 20

@@ -6,7 +6,7 @@ seed: 5
 kinematics: single_integrator
 sensing: {mode: camera}
 timing:
-  physics_dt_s: 0.002
+  physics_dt_s: 0.01
   frame_rate_hz: 25
   delay_s: 0.02
   duration_s: 60

@@ -19,6 +19,7 @@ sweep_*.png, range_error.png, results.json and results.md (the tables).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import random
 import shutil
@@ -48,6 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2, help="sweep runs at once")
     p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the ROS runs (default: the launcher's choice)")
     p.add_argument("--docs", help="copy the figures docs/RESULTS.md uses into this directory")
+    p.add_argument("--reuse", action="store_true",
+                   help="figures whose bag is in DIR are analysed again instead of run; sweeps are taken from "
+                        "DIR/results.json if it has them")
     return p
 
 
@@ -62,7 +66,10 @@ def main(argv: list[str] | None = None) -> int:
         for n in (int(x) for x in args.figures.split(",")):
             t0 = time.monotonic()
             print(f"[paper] Fig. {n} through the {args.backend} backend ...", flush=True)
-            summaries[n] = X.run_figure(n, out / f"fig{n}", args.backend, args.domain_id, args.sensing)
+            if args.reuse and (out / f"fig{n}" / "bag" / "metadata.yaml").exists():
+                summaries[n] = X.reanalyse_figure(out / f"fig{n}")
+            else:
+                summaries[n] = X.run_figure(n, out / f"fig{n}", args.backend, args.domain_id, args.sensing)
             print(f"[paper] Fig. {n}: reached_goal {summaries[n]['reached_goal']}, "
                   f"{time.monotonic() - t0:.0f} s", flush=True)
         results["figures"] = summaries
@@ -70,7 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_sweeps:
         t0 = time.monotonic()
         print(f"[paper] sweeps in-process ({args.sensing} sensing, {args.workers} at once) ...", flush=True)
-        points = X.run_sweeps(args.sensing, args.workers, args.quick)
+        old = json.loads((out / "results.json").read_text()) if (out / "results.json").exists() else {}
+        points = old["sweeps"] if args.reuse and "sweeps" in old else X.run_sweeps(args.sensing, args.workers, args.quick)
         X.plot_sweeps(points, out)
         print(f"[paper] sweeps: {len(points)} runs, {time.monotonic() - t0:.0f} s", flush=True)
         sc = X.load_scenario(X.figure_config(5))

@@ -92,6 +92,14 @@ def run_figure(n: int, out: Path, backend: str, domain_id: int | None = None, se
     return summary
 
 
+def reanalyse_figure(out: Path) -> dict:
+    """The summary of a figure run already in ``out`` (its bag analysed again); the backend as recorded."""
+    from swarm_formation.recording.analysis import analyze
+
+    backend = "ros" if (out / "launcher.json").exists() else "sim"
+    return dict(analyze(out / "bag", out / "analysis"), backend=backend)
+
+
 def _with_sensing(sc: Scenario, sensing: str | None) -> Scenario:
     if sensing in (None, "camera"):
         return sc
