@@ -7,6 +7,7 @@ import time
 from collections import OrderedDict, deque
 from typing import Any, Callable
 
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 
@@ -28,6 +29,23 @@ def publisher_qos(lockstep: bool, depth: int = 10) -> QoSProfile:
 def subscription_qos(lockstep: bool, depth: int = 10) -> QoSProfile:
     """Subscriptions: lock-step, or sensor data (best effort: matches any camera or base driver)."""
     return lockstep_qos(depth) if lockstep else qos_profile_sensor_data
+
+
+def sub_events(lockstep: bool) -> dict:
+    """``create_subscription`` keywords: no QoS-event handlers in lock-step.
+
+    rclpy gives every endpoint two default event handlers (incompatible QoS, incompatible
+    type: warnings only), and its executor rebuilds the wait set over all of them on every
+    wake-up; that was a third of a node's CPU per frame. Lock-step is simulation only,
+    where every endpoint is ours and matches by construction; in real time, where a
+    robot's own drivers publish, the warnings stay.
+    """
+    return {"event_callbacks": SubscriptionEventCallbacks(use_default_callbacks=False)} if lockstep else {}
+
+
+def pub_events(lockstep: bool) -> dict:
+    """``create_publisher`` keywords: as :func:`sub_events`."""
+    return {"event_callbacks": PublisherEventCallbacks(use_default_callbacks=False)} if lockstep else {}
 
 
 class StampMatcher:
@@ -119,7 +137,9 @@ def run_node(build: Callable[[], Any], spin: Callable[[Any], None] | None = None
     try:
         node = build()
         if spin is None:
-            rclpy.spin(node)
+            from swarm_formation.nodes.executor import LeanExecutor
+
+            LeanExecutor(node).spin()
         else:
             spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

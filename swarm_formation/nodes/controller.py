@@ -24,7 +24,8 @@ from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
 from swarm_formation.nodes import conversions as cv
-from swarm_formation.nodes.common import StampMatcher, convert, publisher_qos, run_node, subscription_qos
+from swarm_formation.nodes.common import (StampMatcher, convert, pub_events, publisher_qos, run_node, sub_events,
+                                         subscription_qos)
 from swarm_formation.nodes.params import CONTROLLER_PARAMS, controller_config, declare
 
 
@@ -43,12 +44,15 @@ class ControllerNode(Node):
         self.matcher = StampMatcher(streams, timeout_s=cfg.odom_timeout_s)
         self.status = None
         if self.tracking:
-            self.pan_pub = self.create_publisher(JointState, "camera/pan_command", publisher_qos(cfg.lockstep))
+            self.pan_pub = self.create_publisher(JointState, "camera/pan_command", publisher_qos(cfg.lockstep),
+                                                  **pub_events(cfg.lockstep))
             self.create_subscription(JointState, "joint_states", self.on_joint_states,
-                                     subscription_qos(cfg.lockstep, depth=50))
-        self.pub = self.create_publisher(Twist, "cmd_vel", publisher_qos(cfg.lockstep))
-        self.create_subscription(MarkerArray, "detections", self.on_detections, subscription_qos(cfg.lockstep))
-        self.create_subscription(Odometry, "odom", self.on_odom, subscription_qos(cfg.lockstep, depth=50))
+                                     subscription_qos(cfg.lockstep, depth=50), **sub_events(cfg.lockstep))
+        self.pub = self.create_publisher(Twist, "cmd_vel", publisher_qos(cfg.lockstep), **pub_events(cfg.lockstep))
+        self.create_subscription(MarkerArray, "detections", self.on_detections, subscription_qos(cfg.lockstep),
+                                 **sub_events(cfg.lockstep))
+        self.create_subscription(Odometry, "odom", self.on_odom, subscription_qos(cfg.lockstep, depth=50),
+                                 **sub_events(cfg.lockstep))
         if cfg.odom_timeout_s > 0:
             self.create_timer(cfg.odom_timeout_s / 2.0, self.on_timer)
         self.get_logger().info(f"robot {cfg.robot_id} {cfg.role}, neighbours {list(cfg.neighbours)}, "

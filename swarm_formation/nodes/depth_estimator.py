@@ -23,7 +23,8 @@ from visualization_msgs.msg import MarkerArray
 
 from swarm_formation.core.errors import CameraError
 from swarm_formation.nodes import conversions as cv
-from swarm_formation.nodes.common import StampMatcher, convert, publisher_qos, run_node, subscription_qos
+from swarm_formation.nodes.common import (StampMatcher, convert, pub_events, publisher_qos, run_node, sub_events,
+                                         subscription_qos)
 from swarm_formation.nodes.image_cdr import cdr_to_image
 from swarm_formation.nodes.params import ESTIMATOR_PARAMS, EstimatorConfig, declare, estimator_config
 
@@ -50,17 +51,18 @@ class DepthEstimatorNode(Node):
         self.frame_id = f"{ns}/base_link" if ns else "base_link"
         self.pan_from_joint = cfg.camera.pan != "fixed"
         self.matcher = StampMatcher(("pan",), timeout_s=0.0 if cfg.lockstep else 0.2)
-        self.pub = self.create_publisher(MarkerArray, "detections", publisher_qos(cfg.lockstep))
+        self.pub = self.create_publisher(MarkerArray, "detections", publisher_qos(cfg.lockstep),
+                                         **pub_events(cfg.lockstep))
         # raw=True: the frame's CDR bytes, read as a zero-copy numpy view (image_cdr) instead of
         # rclpy's 0.3 ms copy into a message object.
         self.create_subscription(Image, "camera/image_raw", self.on_image, subscription_qos(cfg.lockstep, depth=2),
-                                 raw=True)
+                                 raw=True, **sub_events(cfg.lockstep))
         if cfg.use_camera_info:
             self.create_subscription(CameraInfo, "camera/camera_info", self.on_camera_info,
-                                     subscription_qos(cfg.lockstep, depth=2))
+                                     subscription_qos(cfg.lockstep, depth=2), **sub_events(cfg.lockstep))
         if self.pan_from_joint:
             self.create_subscription(JointState, "joint_states", self.on_joint_states,
-                                     subscription_qos(cfg.lockstep, depth=50))
+                                     subscription_qos(cfg.lockstep, depth=50), **sub_events(cfg.lockstep))
             if not cfg.lockstep:
                 self.create_timer(0.1, lambda: self._answer(self.matcher.expire()))
         self.get_logger().info(f"robot {cfg.robot_id}: camera {cfg.camera.width_px}x{cfg.camera.height_px}, "

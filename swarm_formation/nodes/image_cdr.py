@@ -66,9 +66,9 @@ def image_to_cdr(img: np.ndarray, stamp_s: float, frame_id: str, encoding: str =
     off += 1
     parts.append(_pad(off, 4))
     off += (-off) % 4
-    pixels = np.ascontiguousarray(img).data
     parts.append(struct.pack("<II", 3 * w, h * w * 3))  # step, data length
-    return _ENCAPSULATION_LE + b"".join(parts) + pixels.tobytes()
+    # One copy of the pixels: join reads the array's buffer directly.
+    return b"".join([_ENCAPSULATION_LE, *parts, np.ascontiguousarray(img).data])
 
 
 def cdr_to_image(data: bytes | memoryview) -> RawImage:

@@ -39,7 +39,7 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseArray, Twist
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -51,8 +51,9 @@ from swarm_formation.core.metrics import GoalMonitor, TrajectoryLog, goal_errors
 from swarm_formation.core.scenario import Scenario, load_scenario
 from swarm_formation.core.world import World
 from swarm_formation.nodes import conversions as cv
-from swarm_formation.nodes.common import convert, lockstep_qos, publisher_qos, subscription_qos
+from swarm_formation.nodes.common import convert, lockstep_qos, pub_events, publisher_qos, sub_events, subscription_qos
 from swarm_formation.nodes.image_cdr import image_to_cdr
+from swarm_formation.nodes.executor import LeanExecutor
 from swarm_formation.nodes.params import declare
 
 WORLD_PARAMS = {
@@ -122,35 +123,37 @@ class WorldNode(Node):
         self.wait_ids = tuple(i for i in ids if i in wait)
 
         pq = publisher_qos(self.lockstep)
-        self.clock_pub = self.create_publisher(Clock, "/clock", 10)
+        pe, se = pub_events(self.lockstep), sub_events(self.lockstep)
+        self.clock_pub = self.create_publisher(Clock, "/clock", 10, **pe)
         # Transient local with the whole run as history: an analysis node that joins late still gets every sample.
-        self.truth_pub = self.create_publisher(PoseArray, "/sim/ground_truth", lockstep_qos(min(self.n_frames(), 5000)))
-        self.status_pub = self.create_publisher(String, "/sim/status", 10)
+        self.truth_pub = self.create_publisher(PoseArray, "/sim/ground_truth", lockstep_qos(min(self.n_frames(), 5000)), **pe)
+        self.status_pub = self.create_publisher(String, "/sim/status", 10, **pe)
         self.pubs: dict[int, dict] = {}
         self.inbox: dict[int, deque] = {}
         self.pan_inbox: dict[int, deque] = {}
         for rid in ids:
             ns = f"/robot{rid}"
-            p = {"odom": self.create_publisher(Odometry, f"{ns}/odom", pq),
-                 "info": self.create_publisher(CameraInfo, f"{ns}/camera/camera_info", publisher_qos(self.lockstep, 2))}
+            p = {"odom": self.create_publisher(Odometry, f"{ns}/odom", pq, **pe),
+                 "info": self.create_publisher(CameraInfo, f"{ns}/camera/camera_info", publisher_qos(self.lockstep, 2),
+                                               **pe)}
             if self.camera:
-                p["image"] = self.create_publisher(Image, f"{ns}/camera/image_raw", publisher_qos(self.lockstep, 2))
+                p["image"] = self.create_publisher(Image, f"{ns}/camera/image_raw", publisher_qos(self.lockstep, 2), **pe)
             else:
-                p["dets"] = self.create_publisher(MarkerArray, f"{ns}/detections", pq)
+                p["dets"] = self.create_publisher(MarkerArray, f"{ns}/detections", pq, **pe)
             if self.pan_joint:
-                p["pan"] = self.create_publisher(JointState, f"{ns}/joint_states", pq)
+                p["pan"] = self.create_publisher(JointState, f"{ns}/joint_states", pq, **pe)
             self.pubs[rid] = p
             self.inbox[rid] = deque()
             self.pan_inbox[rid] = deque()
             self.create_subscription(Twist, f"{ns}/cmd_vel", lambda msg, rid=rid: self.on_cmd(rid, msg),
-                                     subscription_qos(self.lockstep, depth=50))
+                                     subscription_qos(self.lockstep, depth=50), **se)
             if self.tracking:
                 self.create_subscription(JointState, f"{ns}/camera/pan_command",
                                          lambda msg, rid=rid: self.on_pan(rid, msg),
-                                         subscription_qos(self.lockstep, depth=50))
+                                         subscription_qos(self.lockstep, depth=50), **se)
 
-        self.executor_ = SingleThreadedExecutor(context=self.context)
-        self.executor_.add_node(self)
+        self.executor_ = LeanExecutor(self)
+        self.camera_infos: dict[int, CameraInfo] = {}
         self.log = TrajectoryLog(ids)
         self.monitor = GoalMonitor(sc)
         self.reached = False
@@ -219,7 +222,7 @@ class WorldNode(Node):
         return (time.monotonic() - self.t_run0) * self.rate
 
     def spin_for(self, timeout_s: float) -> None:
-        self.executor_.spin_once(timeout_sec=max(timeout_s, 0.0))
+        self.executor_.spin_once(max(timeout_s, 0.0))
 
     def missing_endpoints(self) -> list[str]:
         """What the run still waits for before frame 0 (nodes not yet matched)."""
@@ -294,7 +297,10 @@ class WorldNode(Node):
             if self.pan_joint:
                 p["pan"].publish(cv.pan_msg(yaw, t_k))
             if self.camera:
-                p["info"].publish(cv.camera_info_msg(self.sc.camera, t_k, f"robot{rid}/camera"))
+                # The same CameraInfo every frame, restamped: building one costs more than publishing it.
+                info = self.camera_infos.setdefault(rid, cv.camera_info_msg(self.sc.camera, t_k, f"robot{rid}/camera"))
+                info.header.stamp = cv.to_stamp(t_k)
+                p["info"].publish(info)
                 # CDR bytes built directly: rclpy's serializer costs 0.6 ms per 755 KB frame.
                 p["image"].publish(image_to_cdr(w.render(rid), t_k, f"robot{rid}/camera"))
             else:

@@ -53,6 +53,9 @@ DISCOVERY_PERIOD_S = 0.5
 DRAIN_S = 0.5  # after SIGINT/SIGTERM: keep taking queued messages this long (wall s), or until idle
 IDLE_S = 0.1
 VOLATILE = ("/clock", "/sim/status")  # the world publishes these volatile in every mode
+# ... and this one transient local in every mode, real time included, where the world starts
+# without waiting for the recorder: a transient-local reader still gets the first frames.
+ALWAYS_TRANSIENT_LOCAL = ("/sim/ground_truth",)
 QUEUE_DEPTH = 1000  # per subscription: the recorder may lag behind a lock-step run going faster than real time
 
 
@@ -105,7 +108,8 @@ class Recorder:
         self.last_callback = time.monotonic()
         self.errors = 0
         for topic, msgtype in topics.items():
-            self._subscribe(topic, msgtype, reliable=True, transient_local=transient_local and topic not in VOLATILE)
+            tl = topic in ALWAYS_TRANSIENT_LOCAL or (transient_local and topic not in VOLATILE)
+            self._subscribe(topic, msgtype, reliable=True, transient_local=tl)
         node.create_timer(DISCOVERY_PERIOD_S, self.discover)
 
     # ---------------------------------------------------------------- subscriptions
@@ -116,6 +120,7 @@ class Recorder:
         return not (self.exclude and self.exclude.search(topic))
 
     def _subscribe(self, topic: str, msgtype: str, reliable: bool, transient_local: bool) -> None:
+        from rclpy.event_handler import SubscriptionEventCallbacks
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
         try:
@@ -130,8 +135,11 @@ class Recorder:
         old = self.subs.pop(topic, None)
         if old is not None:
             self.node.destroy_subscription(old[1])
+        # No QoS-event handlers (nodes/common.py: sub_events): the recorder fits its QoS to the
+        # publishers itself (discover), and the handlers cost most of its CPU.
         sub = self.node.create_subscription(cls, topic, lambda data, t=topic, m=msgtype: self.on_message(t, m, data),
-                                            qos, raw=True)
+                                            qos, raw=True, event_callbacks=SubscriptionEventCallbacks(
+                                                use_default_callbacks=False))
         self.subs[topic] = (msgtype, sub, reliable, transient_local)
 
     def discover(self) -> None:
@@ -251,6 +259,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"recorder: error: {exc}", file=sys.stderr)
         return 1
     init_kw = {"domain_id": args.domain_id} if args.domain_id is not None else {}
+    from swarm_formation.nodes.executor import LeanExecutor
+
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO, **init_kw)
     node = rclpy.create_node("swarm_recorder")
     rec = None
@@ -264,8 +274,9 @@ def main(argv: list[str] | None = None) -> int:
             Path(args.ready_file).touch()
         print(f"recorder: ready, recording into {args.bag}", flush=True)
         deadline = None
+        executor = LeanExecutor(node)
         while True:
-            rclpy.spin_once(node, timeout_sec=0.02)
+            executor.spin_once(0.02)
             writer.maybe_flush()
             if stop["signal"] is not None:
                 now = time.monotonic()

@@ -148,18 +148,36 @@ def test_round_trip_and_analysis(tmp_path, source_bag):
 
 
 def check_loss(src: Path, bag: Path, at_signal_ns: int, what: str) -> float:
-    """Every message logged more than MAX_LOSS_S before the signal is in the bag; returns the loss (s)."""
-    got = {(m.topic, m.log_time_ns) for m in iter_messages(bag)}
-    missing = [m for m in iter_messages(src) if (m.topic, m.log_time_ns) not in got]
+    """Every message the replay sent more than MAX_LOSS_S before the signal is in the bag; returns the loss (s).
+
+    Messages are matched by topic and bytes (raw CDR passes through, up to the DDS
+    padding of the payload to 4 bytes), not by log time: the recorder stamps a message
+    with the /clock it last received, and a message published just before a /clock
+    tick may arrive just after it.
+    """
+    from collections import Counter
+
+    def key(m):
+        return m.topic, bytes(m.data).rstrip(b"\0")
+
+    got = Counter(key(m) for m in iter_messages(bag))
+    missing = []
+    last_ns = 0
+    for m in iter_messages(src):
+        k = key(m)
+        if got[k] > 0:
+            got[k] -= 1
+            last_ns = max(last_ns, m.log_time_ns)
+        else:
+            missing.append(m)
     first_missing_ns = min((m.log_time_ns for m in missing), default=None)
-    last_ns = max(t for _, t in got)
     loss_s = max(0.0, (at_signal_ns - last_ns) / 1e9)
     early = sorted({(m.topic, m.log_time_ns / 1e9) for m in missing if m.log_time_ns < last_ns})
     print(f"{what}: signal at log time {at_signal_ns / 1e9:.3f} s, last recorded {last_ns / 1e9:.3f} s "
           f"(lost {loss_s:.3f} s), first missing {None if first_missing_ns is None else first_missing_ns / 1e9}, "
           f"missing before the last recorded: {early[:6]}")
     if first_missing_ns is not None:
-        assert first_missing_ns >= at_signal_ns - MAX_LOSS_S * 1e9
+        assert first_missing_ns >= at_signal_ns - MAX_LOSS_S * 1e9, early[:6]
     return loss_s
 
 

@@ -1,0 +1,158 @@
+"""A lean single-threaded executor for one node.
+
+rclpy's ``SingleThreadedExecutor`` rebuilds its wait set in Python on every
+wake-up (filtering callback groups, entering a context manager per handle) and
+runs every callback as a coroutine Task: about 400 us of CPU per received
+message on this machine, whatever the message (``scripts/bench_executor.py``).
+A lock-step frame moves some 40 messages through the nodes of an M = 4 swarm,
+so that overhead, not the perception or the control, set the run's speed.
+
+:class:`LeanExecutor` does what rclpy's does for what a node of this package
+holds: subscriptions, timers, services, clients, guard conditions and waitables
+(the QoS-event handlers that rclpy adds to publishers and subscriptions), all
+callbacks run in this thread, one wait set kept while the node's entities stay
+the same. Every ready entity of a wake-up is served before the next wait, in
+rclpy's order (timers, subscriptions, guards, clients, services, then
+waitables). Ctrl-C wakes the wait (a SIGINT guard condition, as in rclpy), and a
+shut-down context raises :class:`ExternalShutdownException` like rclpy's.
+Callback groups are ignored: a single thread runs one callback at a time anyway.
+"""
+
+from __future__ import annotations
+
+import inspect
+
+from rclpy.exceptions import InvalidHandle
+from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.signals import SignalHandlerGuardCondition
+from rclpy.subscription import Subscription
+
+
+class LeanExecutor:
+    """Spins one node in the calling thread (see the module docstring)."""
+
+    def __init__(self, node) -> None:
+        self.node = node
+        self.context = node.context
+        self._sigint_gc = SignalHandlerGuardCondition(self.context)
+        self._key: tuple | None = None
+        self._wait_set = None
+
+    # ------------------------------------------------------------------ public
+
+    def spin(self) -> None:
+        """Serve callbacks until the context shuts down."""
+        while self.context.ok():
+            self.spin_once(None)
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        """Wait for work up to ``timeout_sec`` (None: forever) and serve everything ready."""
+        ws = self._prepare()
+        ws.wait(-1 if timeout_sec is None else int(max(timeout_sec, 0.0) * 1e9))
+        if not self.context.ok():
+            raise ExternalShutdownException()
+        self._serve(ws)
+
+    def shutdown(self) -> None:
+        """Release the SIGINT guard condition."""
+        try:
+            self._sigint_gc.destroy()
+        except (InvalidHandle, ValueError):
+            pass
+
+    # ------------------------------------------------------------------ internals
+
+    def _prepare(self):
+        n = self.node
+        subs, timers, services = list(n.subscriptions), list(n.timers), list(n.services)
+        clients, guards, waitables = list(n.clients), list(n.guards), list(n.waitables)
+        key = (subs, timers, services, clients, guards, waitables)
+        if key != self._key:  # an entity was created or destroyed: size a new wait set
+            num_events = 0
+            extra = [0, 0, 0, 0, 0]
+            for w in waitables:
+                c = w.get_num_entities()
+                extra[0] += c.num_subscriptions
+                extra[1] += c.num_guard_conditions
+                extra[2] += c.num_timers
+                extra[3] += c.num_clients
+                extra[4] += c.num_services
+                num_events += c.num_events
+            self._wait_set = _rclpy.WaitSet(len(subs) + extra[0], len(guards) + 1 + extra[1],
+                                            len(timers) + extra[2], len(clients) + extra[3],
+                                            len(services) + extra[4], num_events, self.context.handle)
+            self._key = key
+            self._plain_callback = {id(s): s._callback_type is Subscription.CallbackType.MessageOnly for s in subs}
+        ws = self._wait_set
+        ws.clear_entities()
+        for s in subs:
+            ws.add_subscription(s.handle)
+        for t in timers:
+            ws.add_timer(t.handle)
+        for c in clients:
+            ws.add_client(c.handle)
+        for s in services:
+            ws.add_service(s.handle)
+        for g in guards:
+            ws.add_guard_condition(g.handle)
+        ws.add_guard_condition(self._sigint_gc.handle)
+        for w in waitables:
+            w.add_to_wait_set(ws)
+        return ws
+
+    def _serve(self, ws) -> None:
+        subs, timers, services, clients, guards, waitables = self._key
+        if timers:
+            ready = set(ws.get_ready_entities("timer"))
+            for t in timers:
+                if t.handle.pointer in ready and t.handle.is_timer_ready():
+                    t.handle.call_timer()
+                    t.callback()
+        if subs:
+            ready = set(ws.get_ready_entities("subscription"))
+            for s in subs:
+                if s.handle.pointer in ready:
+                    taken = s.handle.take_message(s.msg_type, s.raw)
+                    if taken is not None:
+                        if self._plain_callback[id(s)]:
+                            s.callback(taken[0])
+                        else:
+                            s.callback(*taken)
+        if guards:
+            ready = set(ws.get_ready_entities("guard_condition"))
+            for g in guards:
+                if g.handle.pointer in ready and g.callback is not None:
+                    g.callback()
+        if clients:
+            ready = set(ws.get_ready_entities("client"))
+            for c in clients:
+                if c.handle.pointer in ready:
+                    header, response = c.handle.take_response(c.srv_type.Response)
+                    if header is not None:
+                        try:
+                            future = c.get_pending_request(header.request_id.sequence_number)
+                        except KeyError:
+                            continue  # the request was cancelled
+                        future.set_result(response)
+        if services:
+            ready = set(ws.get_ready_entities("service"))
+            for s in services:
+                if s.handle.pointer in ready:
+                    request, header = s.handle.service_take_request(s.srv_type.Request)
+                    if header is not None:
+                        s.send_response(s.callback(request, s.srv_type.Response()), header)
+        for w in waitables:
+            if w.is_ready(ws):
+                _run_coroutine(w.execute(w.take_data()))
+
+
+def _run_coroutine(coro) -> None:
+    """Run a coroutine that does not await anything pending (rclpy's waitable handlers)."""
+    if not inspect.iscoroutine(coro):
+        return
+    try:
+        coro.send(None)
+    except StopIteration:
+        return
+    coro.close()  # it awaited something this executor cannot serve: drop it rather than hang

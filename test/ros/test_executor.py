@@ -1,0 +1,91 @@
+"""LeanExecutor serves what rclpy's executor serves: messages in order, timers, services, QoS events."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+
+@pytest.fixture
+def ctx(domain_id):
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+def spin_until(executor, cond, timeout_s=10.0):
+    deadline = time.monotonic() + timeout_s
+    while not cond() and time.monotonic() < deadline:
+        executor.spin_once(0.05)
+    return cond()
+
+
+def test_messages_in_order_timers_and_timeouts(ctx) -> None:
+    from std_msgs.msg import Int32
+
+    from swarm_formation.nodes.common import lockstep_qos, sub_events
+    from swarm_formation.nodes.executor import LeanExecutor
+
+    node = rclpy.create_node("lean_a", context=ctx)
+    got, raw, ticks = [], [], []
+    node.create_subscription(Int32, "/lean_test", lambda m: got.append(m.data), lockstep_qos(100))
+    node.create_subscription(Int32, "/lean_test", raw.append, lockstep_qos(100), raw=True, **sub_events(True))
+    node.create_timer(0.05, lambda: ticks.append(time.monotonic()))
+    pub = node.create_publisher(Int32, "/lean_test", lockstep_qos(100))
+    ex = LeanExecutor(node)
+    assert spin_until(ex, lambda: pub.get_subscription_count() == 2)
+    for i in range(50):
+        pub.publish(Int32(data=i))
+    assert spin_until(ex, lambda: len(got) == 50 and len(raw) == 50)
+    assert got == list(range(50))
+    assert all(isinstance(b, bytes) for b in raw)
+    assert spin_until(ex, lambda: len(ticks) >= 3)
+    t0 = time.monotonic()
+    node.destroy_timer(next(node.timers))  # entities change: the wait set is rebuilt
+    ex.spin_once(0.2)  # nothing ready: returns after the timeout
+    assert 0.15 < time.monotonic() - t0 < 5.0
+    node.destroy_node()
+
+
+def test_parameter_services_answer(ctx) -> None:
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.executors import SingleThreadedExecutor
+
+    from swarm_formation.nodes.executor import LeanExecutor
+
+    server = rclpy.create_node("lean_server", context=ctx)
+    server.declare_parameter("answer", 42)
+    lean = LeanExecutor(server)
+    client_node = rclpy.create_node("lean_client", context=ctx)
+    other = SingleThreadedExecutor(context=ctx)
+    other.add_node(client_node)
+    client = client_node.create_client(GetParameters, "/lean_server/get_parameters")
+    deadline = time.monotonic() + 10
+    while not client.service_is_ready() and time.monotonic() < deadline:
+        lean.spin_once(0.02)
+        other.spin_once(timeout_sec=0.02)
+    future = client.call_async(GetParameters.Request(names=["answer"]))
+    deadline = time.monotonic() + 10
+    while not future.done() and time.monotonic() < deadline:
+        lean.spin_once(0.02)
+        other.spin_once(timeout_sec=0.02)
+    assert future.done() and future.result().values[0].integer_value == 42
+    client_node.destroy_node()
+    server.destroy_node()
+
+
+def test_shut_down_context_raises_external_shutdown(ctx) -> None:
+    from rclpy.executors import ExternalShutdownException
+
+    from swarm_formation.nodes.executor import LeanExecutor
+
+    node = rclpy.create_node("lean_b", context=ctx)
+    ex = LeanExecutor(node)
+    ex.spin_once(0.01)
+    rclpy.shutdown(context=ctx)
+    with pytest.raises(ExternalShutdownException):
+        ex.spin_once(0.01)
