@@ -24,6 +24,7 @@ from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
 from swarm_formation.nodes import conversions as cv
+from swarm_formation.nodes.detections_cdr import cdr_to_detections
 from swarm_formation.nodes.common import (StampMatcher, convert, pub_events, publisher_qos, run_node, sub_events,
                                          subscription_qos)
 from swarm_formation.nodes.params import CONTROLLER_PARAMS, controller_config, declare
@@ -49,8 +50,9 @@ class ControllerNode(Node):
             self.create_subscription(JointState, "joint_states", self.on_joint_states,
                                      subscription_qos(cfg.lockstep, depth=50), **sub_events(cfg.lockstep))
         self.pub = self.create_publisher(Twist, "cmd_vel", publisher_qos(cfg.lockstep), **pub_events(cfg.lockstep))
+        # raw=True: the MarkerArray's CDR bytes, read by detections_cdr (rclpy's conversion is slow).
         self.create_subscription(MarkerArray, "detections", self.on_detections, subscription_qos(cfg.lockstep),
-                                 **sub_events(cfg.lockstep))
+                                 raw=True, **sub_events(cfg.lockstep))
         self.create_subscription(Odometry, "odom", self.on_odom, subscription_qos(cfg.lockstep, depth=50),
                                  **sub_events(cfg.lockstep))
         if cfg.odom_timeout_s > 0:
@@ -68,12 +70,12 @@ class ControllerNode(Node):
         if yaw is not None:
             self._answer(self.matcher.add_side("pan", cv.stamp_key(msg.header.stamp), yaw))
 
-    def on_detections(self, msg: MarkerArray) -> None:
-        got = convert(self, "detections", cv.msg_to_detections, msg)
+    def on_detections(self, data: bytes) -> None:
+        got = convert(self, "detections", cdr_to_detections, data)
         if got is None:
             return
-        stamp, dets = got
-        self._answer(self.matcher.add_primary(cv.stamp_key(stamp), (cv.from_stamp(stamp), dets)))
+        stamp_ns, dets = got
+        self._answer(self.matcher.add_primary(stamp_ns, (stamp_ns / 1e9, dets)))
 
     def on_timer(self) -> None:
         self._answer(self.matcher.expire())

@@ -16,7 +16,7 @@ diameter, diameter, height.
 from __future__ import annotations
 
 import math
-from typing import Iterable, Sequence
+from typing import Iterable, NamedTuple, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -243,29 +243,48 @@ def detections_to_msg(dets: Iterable[Detection], stamp_s: float, frame_id: str,
     return out
 
 
-def msg_to_detections(msg: MarkerArray) -> tuple[Time, list[Detection]]:
-    """(image stamp, detections) of a MarkerArray written by :func:`detections_to_msg`."""
-    if not msg.markers:
+class MarkerRow(NamedTuple):
+    """What a detection needs of one marker: stamp (ns), ns, id, action, position x, y, scale x."""
+
+    stamp_ns: int
+    ns: str
+    id: int
+    action: int
+    x: float
+    y: float
+    scale_x: float
+
+
+def msg_to_detections(msg: MarkerArray) -> tuple[int, list[Detection]]:
+    """(image stamp in ns, detections) of a MarkerArray written by :func:`detections_to_msg`."""
+    return markers_to_detections([
+        MarkerRow(stamp_key(m.header.stamp), m.ns, m.id, m.action, m.pose.position.x, m.pose.position.y, m.scale.x)
+        for m in msg.markers])
+
+
+def markers_to_detections(rows: Sequence[MarkerRow]) -> tuple[int, list[Detection]]:
+    """(image stamp in ns, detections) of the markers of one detections message (message or CDR bytes)."""
+    if not rows:
         raise ValueError("empty MarkerArray: no stamp of the image it came from")
-    stamp = msg.markers[0].header.stamp
-    t_s = from_stamp(stamp)
+    stamp_ns = rows[0].stamp_ns
+    t_s = stamp_ns / 1e9  # as from_stamp
     dets = []
-    for m in msg.markers:
+    for m in rows:
         if m.action == Marker.DELETEALL:
             continue
         if m.action != Marker.ADD:
             raise ValueError(f"marker action {m.action} is not ADD or DELETEALL")
         if m.ns not in (ROBOT, OBSTACLE):
             raise ValueError(f"marker ns {m.ns!r} is not {ROBOT!r} or {OBSTACLE!r}")
-        if stamp_key(m.header.stamp) != stamp_key(stamp):
+        if m.stamp_ns != stamp_ns:
             raise ValueError("markers of one MarkerArray carry different stamps")
-        p = np.array([m.pose.position.x, m.pose.position.y])
-        r = m.scale.x / 2.0
+        p = np.array([m.x, m.y])
+        r = m.scale_x / 2.0
         if not (np.all(np.isfinite(p)) and math.isfinite(r) and r >= 0):
             raise ValueError(f"marker {m.ns}/{m.id} has a non-finite position or size")
         dets.append(Detection(kind=m.ns, robot_id=int(m.id) if m.ns == ROBOT else 0, p_body=p,
                               radius_m=float(r), stamp_s=t_s))
-    return stamp, dets
+    return stamp_ns, dets
 
 
 def float_list(values: Sequence[float]) -> list[float]:

@@ -23,6 +23,7 @@ from visualization_msgs.msg import MarkerArray
 
 from swarm_formation.core.errors import CameraError
 from swarm_formation.nodes import conversions as cv
+from swarm_formation.nodes.detections_cdr import detections_to_cdr
 from swarm_formation.nodes.common import (StampMatcher, convert, pub_events, publisher_qos, run_node, sub_events,
                                          subscription_qos)
 from swarm_formation.nodes.image_cdr import cdr_to_image
@@ -118,8 +119,9 @@ class DepthEstimatorNode(Node):
                 except Exception as exc:  # noqa: BLE001 - a core bug on one frame must not stop the robot
                     self.get_logger().error(f"camera/image_raw: estimator failed ({type(exc).__name__}: {exc}); "
                                             "answered with no detections", throttle_duration_sec=2.0)
-            self.pub.publish(cv.detections_to_msg(dets, stamp_s, self.frame_id, self.heights,
-                                                  self.cfg.obstacle_height_m))
+            # CDR bytes built directly: rclpy's MarkerArray conversion was a third of this node's CPU.
+            self.pub.publish(detections_to_cdr(dets, stamp_s, self.frame_id, self.heights,
+                                               self.cfg.obstacle_height_m))
 
 
 def main() -> None:

@@ -52,6 +52,7 @@ from swarm_formation.core.scenario import Scenario, load_scenario
 from swarm_formation.core.world import World
 from swarm_formation.nodes import conversions as cv
 from swarm_formation.nodes.common import convert, lockstep_qos, pub_events, publisher_qos, sub_events, subscription_qos
+from swarm_formation.nodes.detections_cdr import detections_to_cdr
 from swarm_formation.nodes.image_cdr import image_to_cdr
 from swarm_formation.nodes.executor import LeanExecutor
 from swarm_formation.nodes.params import declare
@@ -305,8 +306,8 @@ class WorldNode(Node):
                 p["image"].publish(image_to_cdr(w.render(rid), t_k, f"robot{rid}/camera"))
             else:
                 heights = {r.id: r.marker_height_m for r in self.sc.robots}
-                p["dets"].publish(cv.detections_to_msg(w.ideal_detections(rid, t_k), t_k, base, heights,
-                                                       self.sc.obstacle_height_m))
+                p["dets"].publish(detections_to_cdr(w.ideal_detections(rid, t_k), t_k, base, heights,
+                                                    self.sc.obstacle_height_m))
             if not self.lockstep:
                 self.awaiting[rid].append((t_k, wall))
                 while len(self.awaiting[rid]) > 50:  # never answered: dropped on the way

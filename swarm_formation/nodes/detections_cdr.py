@@ -1,0 +1,175 @@
+"""The ``detections`` MarkerArray straight to and from its CDR bytes, without rclpy's message objects.
+
+rclpy converts a MarkerArray field by field through Python objects (every Marker
+carries a header, a texture image, a mesh file, ...): publishing one frame's
+detections took a third of a depth-estimator node's CPU, taking it a good part of
+a controller's. This codec writes the markers of
+:func:`swarm_formation.nodes.conversions.detections_to_msg` directly and reads any
+MarkerArray (every field, sequences included, is walked; only what a detection
+needs is kept), for ``publish(bytes)`` and ``raw=True`` subscriptions. Layout:
+XCDR1 little-endian, as Fast DDS writes it; the tests check it against
+``rclpy.serialization`` both ways (same length, same message; padding bytes are
+zeros here, left uninitialised by Fast CDR).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from typing import Iterable
+
+from swarm_formation.core.detections import ROBOT, Detection
+from swarm_formation.nodes.conversions import NS_PER_S, MarkerRow, markers_to_detections
+
+_ENCAPSULATION_LE = b"\x00\x01\x00\x00"
+_ADD, _DELETEALL, _CYLINDER = 0, 3, 3  # visualization_msgs/Marker constants
+
+
+class _Writer:
+    """Appends CDR primitives, aligned from the end of the encapsulation header."""
+
+    def __init__(self) -> None:
+        self.parts: list[bytes] = [_ENCAPSULATION_LE]
+        self.off = 0
+
+    def align(self, n: int) -> None:
+        pad = (-self.off) % n
+        if pad:
+            self.parts.append(b"\x00" * pad)
+            self.off += pad
+
+    def pack(self, fmt: str, align: int, *values) -> None:
+        self.align(align)
+        data = struct.pack("<" + fmt, *values)
+        self.parts.append(data)
+        self.off += len(data)
+
+    def string(self, s: str) -> None:
+        data = s.encode("utf-8") + b"\x00"
+        self.pack("I", 4, len(data))
+        self.parts.append(data)
+        self.off += len(data)
+
+    def marker(self, sec: int, nsec: int, frame_id: str, ns: str, mid: int, mtype: int, action: int,
+               pos: tuple[float, float, float], scale: tuple[float, float, float],
+               color: tuple[float, float, float, float]) -> None:
+        self.pack("iI", 4, sec, nsec)
+        self.string(frame_id)
+        self.string(ns)
+        self.pack("iii", 4, mid, mtype, action)
+        self.pack("7d", 8, *pos, 0.0, 0.0, 0.0, 1.0)  # pose: position, identity orientation
+        self.pack("3d", 8, *scale)
+        self.pack("4f", 4, *color)
+        self.pack("iI?", 4, 0, 0, False)  # lifetime 0 (forever), frame_locked
+        self.pack("II", 4, 0, 0)  # points, colors: empty
+        self.string("")  # texture_resource
+        self.pack("iI", 4, 0, 0)  # texture: header stamp
+        self.string("")  # texture.header.frame_id
+        self.string("")  # texture.format
+        self.pack("II", 4, 0, 0)  # texture.data, uv_coordinates: empty
+        self.string("")  # text
+        self.string("")  # mesh_resource
+        self.string("")  # mesh_file.filename
+        self.pack("I?", 4, 0, False)  # mesh_file.data empty, mesh_use_embedded_materials
+
+    def bytes(self) -> bytes:
+        return b"".join(self.parts)
+
+
+def detections_to_cdr(dets: Iterable[Detection], stamp_s: float, frame_id: str,
+                      robot_heights_m: dict[int, float], obstacle_height_m: float) -> bytes:
+    """The serialized MarkerArray of :func:`conversions.detections_to_msg` (same markers, same layout)."""
+    if not math.isfinite(stamp_s) or stamp_s < 0:
+        raise ValueError(f"stamp must be finite and >= 0 s, got {stamp_s}")
+    total = round(stamp_s * NS_PER_S)
+    sec, nsec = total // NS_PER_S, total % NS_PER_S
+    dets = list(dets)
+    w = _Writer()
+    w.pack("I", 4, 1 + len(dets))
+    w.marker(sec, nsec, frame_id, "", 0, 0, _DELETEALL, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))
+    n_obst = 0
+    for d in dets:
+        if d.kind == ROBOT:
+            mid, height = int(d.robot_id), robot_heights_m.get(int(d.robot_id), obstacle_height_m)
+            color = (0.2, 0.8, 0.2, 0.8)
+        else:
+            mid, height = n_obst, obstacle_height_m
+            n_obst += 1
+            color = (0.3, 0.3, 0.3, 0.8)
+        diameter = 2.0 * float(d.radius_m)
+        w.marker(sec, nsec, frame_id, d.kind, mid, _CYLINDER, _ADD,
+                 (float(d.p_body[0]), float(d.p_body[1]), height / 2.0), (diameter, diameter, float(height)), color)
+    return w.bytes()
+
+
+class _Reader:
+    def __init__(self, data: bytes | memoryview) -> None:
+        self.buf = memoryview(data)
+        if len(self.buf) < 4 or bytes(self.buf[:2]) != b"\x00\x01":
+            raise ValueError("not little-endian CDR (bad encapsulation header)")
+        self.off = 4
+
+    def take(self, fmt: str, align: int) -> tuple:
+        self.off += (-(self.off - 4)) % align
+        values = struct.unpack_from("<" + fmt, self.buf, self.off)
+        self.off += struct.calcsize("<" + fmt)
+        return values
+
+    def string(self) -> str:
+        (n,) = self.take("I", 4)
+        if n == 0 or self.off + n > len(self.buf):
+            raise ValueError(f"string of length {n} runs past the message")
+        s = bytes(self.buf[self.off:self.off + n - 1]).decode("utf-8")
+        self.off += n
+        return s
+
+    def skip_sequence(self, fmt: str, align: int) -> None:
+        (n,) = self.take("I", 4)
+        if n:
+            self.off += (-(self.off - 4)) % align
+            self.off += n * struct.calcsize("<" + fmt)
+            if self.off > len(self.buf):
+                raise ValueError("sequence runs past the message")
+
+
+def cdr_to_marker_rows(data: bytes | memoryview) -> list[MarkerRow]:
+    """What a detection needs of each marker of serialized MarkerArray bytes (every field is walked)."""
+    r = _Reader(data)
+    rows = []
+    try:
+        (count,) = r.take("I", 4)
+        if count > len(r.buf):
+            raise ValueError(f"{count} markers cannot fit in {len(r.buf)} bytes")
+        for _ in range(count):
+            sec, nsec = r.take("iI", 4)
+            r.string()  # frame_id
+            ns = r.string()
+            mid, _mtype, action = r.take("iii", 4)
+            x, y, _z, _qx, _qy, _qz, _qw = r.take("7d", 8)
+            sx, _sy, _sz = r.take("3d", 8)
+            r.take("4f", 4)  # color
+            r.take("iI?", 4)  # lifetime, frame_locked
+            r.skip_sequence("3d", 8)  # points
+            r.skip_sequence("4f", 4)  # colors
+            r.string()  # texture_resource
+            r.take("iI", 4)  # texture.header.stamp
+            r.string()  # texture.header.frame_id
+            r.string()  # texture.format
+            r.skip_sequence("B", 1)  # texture.data
+            r.skip_sequence("2f", 4)  # uv_coordinates
+            r.string()  # text
+            r.string()  # mesh_resource
+            r.string()  # mesh_file.filename
+            r.skip_sequence("B", 1)  # mesh_file.data
+            r.take("?", 1)  # mesh_use_embedded_materials
+            rows.append(MarkerRow(sec * NS_PER_S + nsec, ns, mid, action, x, y, sx))
+    except struct.error as exc:
+        raise ValueError(f"truncated MarkerArray ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"MarkerArray string is not UTF-8 ({exc})") from None
+    return rows
+
+
+def cdr_to_detections(data: bytes | memoryview) -> tuple[int, list[Detection]]:
+    """(image stamp in ns, detections) of serialized detections; ValueError when they are not such."""
+    return markers_to_detections(cdr_to_marker_rows(data))
