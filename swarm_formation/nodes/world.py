@@ -52,6 +52,7 @@ from swarm_formation.core.scenario import Scenario, load_scenario
 from swarm_formation.core.world import World
 from swarm_formation.nodes import conversions as cv
 from swarm_formation.nodes.common import convert, lockstep_qos, pub_events, publisher_qos, sub_events, subscription_qos
+from swarm_formation.nodes.cdr_template import CdrTemplate, OdomTemplate, PanTemplate, PoseArrayTemplate
 from swarm_formation.nodes.detections_cdr import detections_to_cdr
 from swarm_formation.nodes.image_cdr import image_to_cdr
 from swarm_formation.nodes.executor import LeanExecutor
@@ -154,7 +155,11 @@ class WorldNode(Node):
                                          subscription_qos(self.lockstep, depth=50), **se)
 
         self.executor_ = LeanExecutor(self)
-        self.camera_infos: dict[int, CameraInfo] = {}
+        self.templates = {"clock": CdrTemplate(Clock()), "truth": PoseArrayTemplate(len(ids))}
+        for rid in ids:
+            self.templates[rid, "odom"] = OdomTemplate(f"robot{rid}/odom", f"robot{rid}/base_link")
+            self.templates[rid, "pan"] = PanTemplate()
+            self.templates[rid, "info"] = CdrTemplate(cv.camera_info_msg(sc.camera, 0.0, f"robot{rid}/camera"))
         self.log = TrajectoryLog(ids)
         self.monitor = GoalMonitor(sc)
         self.reached = False
@@ -286,22 +291,21 @@ class WorldNode(Node):
 
     def publish_frame(self, t_k: float) -> None:
         """Clock, ground truth and every robot's sensors at t_k (rendered in robot order: one noise stream)."""
-        self.clock_pub.publish(Clock(clock=cv.to_stamp(t_k)))
-        self.truth_pub.publish(cv.poses_to_pose_array(self.world.ground_truth(), t_k))
+        # Per-frame messages go out as bytes refilled in serialized templates (cdr_template.py).
+        tpl = self.templates
+        self.clock_pub.publish(tpl["clock"].fill(t_k))
+        self.truth_pub.publish(tpl["truth"].poses(self.world.ground_truth(), t_k))
         w = self.world
         wall = time.monotonic()
         for n, rid in enumerate(self.sc.robot_ids):
             p = self.pubs[rid]
             base = f"robot{rid}/base_link"
-            p["odom"].publish(cv.odom_msg(w.odom(rid), w.applied[n], t_k, f"robot{rid}/odom", base))
+            p["odom"].publish(tpl[rid, "odom"].odom(w.odom(rid), w.applied[n], t_k))
             yaw = w.camera_yaw_body(rid)
             if self.pan_joint:
-                p["pan"].publish(cv.pan_msg(yaw, t_k))
+                p["pan"].publish(tpl[rid, "pan"].pan(yaw, t_k))
             if self.camera:
-                # The same CameraInfo every frame, restamped: building one costs more than publishing it.
-                info = self.camera_infos.setdefault(rid, cv.camera_info_msg(self.sc.camera, t_k, f"robot{rid}/camera"))
-                info.header.stamp = cv.to_stamp(t_k)
-                p["info"].publish(info)
+                p["info"].publish(tpl[rid, "info"].fill(t_k))
                 # CDR bytes built directly: rclpy's serializer costs 0.6 ms per 755 KB frame.
                 p["image"].publish(image_to_cdr(w.render(rid), t_k, f"robot{rid}/camera"))
             else:

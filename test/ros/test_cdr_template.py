@@ -1,0 +1,50 @@
+"""Refilled serialized templates give exactly the messages the conversions build."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseArray
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, JointState
+
+from swarm_formation.core.scenario import load_scenario
+from swarm_formation.nodes import conversions as cv
+from swarm_formation.nodes.cdr_template import CdrTemplate, OdomTemplate, PanTemplate, PoseArrayTemplate
+
+FIG5 = Path(__file__).resolve().parents[2] / "config" / "paper_fig5.yaml"
+
+
+def same(data: bytes, msg, cls) -> None:
+    assert deserialize_message(data, cls) == deserialize_message(serialize_message(msg), cls)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_odometry_pan_and_ground_truth(seed) -> None:
+    rng = np.random.default_rng(seed)
+    odom, pan, truth = OdomTemplate("robot3/odom", "robot3/base_link"), PanTemplate(), PoseArrayTemplate(4)
+    for _ in range(3):  # refilled several times: nothing of an earlier fill survives
+        t = float(rng.integers(0, 10**6)) / 25.0
+        pose, twist, poses = rng.normal(size=3) * 3, rng.normal(size=3), rng.normal(size=(4, 3)) * 2
+        same(odom.odom(pose, twist, t), cv.odom_msg(pose, twist, t, "robot3/odom", "robot3/base_link"), Odometry)
+        same(pan.pan(float(pose[2]), t), cv.pan_msg(float(pose[2]), t), JointState)
+        same(truth.poses(poses, t), cv.poses_to_pose_array(poses, t), PoseArray)
+
+
+def test_camera_info_and_clock_restamped() -> None:
+    cam = load_scenario(FIG5).camera
+    info, clock = CdrTemplate(cv.camera_info_msg(cam, 0.0, "robot1/camera")), CdrTemplate(Clock())
+    for t in (0.0, 0.04, 1234.56):
+        same(info.fill(t), cv.camera_info_msg(cam, t, "robot1/camera"), CameraInfo)
+        same(clock.fill(t), Clock(clock=cv.to_stamp(t)), Clock)
+
+
+def test_bad_template_or_stamp_is_refused() -> None:
+    with pytest.raises(ValueError, match="sentinel"):
+        CdrTemplate(Clock(), 1)
+    with pytest.raises(ValueError, match="stamp"):
+        PanTemplate().pan(0.1, float("nan"))
