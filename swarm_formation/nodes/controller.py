@@ -24,6 +24,7 @@ from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
 from swarm_formation.nodes import conversions as cv
+from swarm_formation.nodes.cdr_reader import joint_states_cdr_to_pan, odom_cdr_to_pose
 from swarm_formation.nodes.detections_cdr import cdr_to_detections
 from swarm_formation.nodes.common import (StampMatcher, convert, pub_events, publisher_qos, run_node, sub_events,
                                          subscription_qos)
@@ -48,27 +49,27 @@ class ControllerNode(Node):
             self.pan_pub = self.create_publisher(JointState, "camera/pan_command", publisher_qos(cfg.lockstep),
                                                   **pub_events(cfg.lockstep))
             self.create_subscription(JointState, "joint_states", self.on_joint_states,
-                                     subscription_qos(cfg.lockstep, depth=50), **sub_events(cfg.lockstep))
+                                     subscription_qos(cfg.lockstep, depth=50), raw=True, **sub_events(cfg.lockstep))
         self.pub = self.create_publisher(Twist, "cmd_vel", publisher_qos(cfg.lockstep), **pub_events(cfg.lockstep))
-        # raw=True: the MarkerArray's CDR bytes, read by detections_cdr (rclpy's conversion is slow).
+        # raw=True: the messages' CDR bytes, read by detections_cdr / cdr_reader (rclpy's conversions are slow).
         self.create_subscription(MarkerArray, "detections", self.on_detections, subscription_qos(cfg.lockstep),
                                  raw=True, **sub_events(cfg.lockstep))
         self.create_subscription(Odometry, "odom", self.on_odom, subscription_qos(cfg.lockstep, depth=50),
-                                 **sub_events(cfg.lockstep))
+                                 raw=True, **sub_events(cfg.lockstep))
         if cfg.odom_timeout_s > 0:
             self.create_timer(cfg.odom_timeout_s / 2.0, self.on_timer)
         self.get_logger().info(f"robot {cfg.robot_id} {cfg.role}, neighbours {list(cfg.neighbours)}, "
                                f"{cfg.kinematics}")
 
-    def on_odom(self, msg: Odometry) -> None:
-        pose = convert(self, "odom", cv.odom_to_pose, msg)
-        if pose is not None:
-            self._answer(self.matcher.add_side("odom", cv.stamp_key(msg.header.stamp), pose))
+    def on_odom(self, data: bytes) -> None:
+        got = convert(self, "odom", odom_cdr_to_pose, data)
+        if got is not None:
+            self._answer(self.matcher.add_side("odom", *got))
 
-    def on_joint_states(self, msg: JointState) -> None:
-        yaw = convert(self, "joint_states", cv.msg_to_pan, msg)
-        if yaw is not None:
-            self._answer(self.matcher.add_side("pan", cv.stamp_key(msg.header.stamp), yaw))
+    def on_joint_states(self, data: bytes) -> None:
+        got = convert(self, "joint_states", joint_states_cdr_to_pan, data)
+        if got is not None:
+            self._answer(self.matcher.add_side("pan", *got))
 
     def on_detections(self, data: bytes) -> None:
         got = convert(self, "detections", cdr_to_detections, data)

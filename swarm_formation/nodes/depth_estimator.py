@@ -23,6 +23,7 @@ from visualization_msgs.msg import MarkerArray
 
 from swarm_formation.core.errors import CameraError
 from swarm_formation.nodes import conversions as cv
+from swarm_formation.nodes.cdr_reader import joint_states_cdr_to_pan
 from swarm_formation.nodes.detections_cdr import detections_to_cdr
 from swarm_formation.nodes.common import (StampMatcher, convert, pub_events, publisher_qos, run_node, sub_events,
                                          subscription_qos)
@@ -63,7 +64,7 @@ class DepthEstimatorNode(Node):
                                      subscription_qos(cfg.lockstep, depth=2), **sub_events(cfg.lockstep))
         if self.pan_from_joint:
             self.create_subscription(JointState, "joint_states", self.on_joint_states,
-                                     subscription_qos(cfg.lockstep, depth=50), **sub_events(cfg.lockstep))
+                                     subscription_qos(cfg.lockstep, depth=50), raw=True, **sub_events(cfg.lockstep))
             if not cfg.lockstep:
                 self.create_timer(0.1, lambda: self._answer(self.matcher.expire()))
         self.get_logger().info(f"robot {cfg.robot_id}: camera {cfg.camera.width_px}x{cfg.camera.height_px}, "
@@ -82,10 +83,10 @@ class DepthEstimatorNode(Node):
             return
         self.get_logger().info(f"intrinsics from camera/camera_info: {w}x{h}, fx {K[0, 0]:.1f}, fy {K[1, 1]:.1f}")
 
-    def on_joint_states(self, msg: JointState) -> None:
-        yaw = convert(self, "joint_states", cv.msg_to_pan, msg)
-        if yaw is not None:
-            self._answer(self.matcher.add_side("pan", cv.stamp_key(msg.header.stamp), yaw))
+    def on_joint_states(self, data: bytes) -> None:
+        got = convert(self, "joint_states", joint_states_cdr_to_pan, data)
+        if got is not None:
+            self._answer(self.matcher.add_side("pan", *got))
 
     def on_image(self, data: bytes) -> None:
         try:

@@ -19,6 +19,7 @@ import struct
 from typing import Iterable
 
 from swarm_formation.core.detections import ROBOT, Detection
+from swarm_formation.nodes.cdr_reader import CdrReader
 from swarm_formation.nodes.conversions import NS_PER_S, MarkerRow, markers_to_detections
 
 _ENCAPSULATION_LE = b"\x00\x01\x00\x00"
@@ -102,39 +103,9 @@ def detections_to_cdr(dets: Iterable[Detection], stamp_s: float, frame_id: str,
     return w.bytes()
 
 
-class _Reader:
-    def __init__(self, data: bytes | memoryview) -> None:
-        self.buf = memoryview(data)
-        if len(self.buf) < 4 or bytes(self.buf[:2]) != b"\x00\x01":
-            raise ValueError("not little-endian CDR (bad encapsulation header)")
-        self.off = 4
-
-    def take(self, fmt: str, align: int) -> tuple:
-        self.off += (-(self.off - 4)) % align
-        values = struct.unpack_from("<" + fmt, self.buf, self.off)
-        self.off += struct.calcsize("<" + fmt)
-        return values
-
-    def string(self) -> str:
-        (n,) = self.take("I", 4)
-        if n == 0 or self.off + n > len(self.buf):
-            raise ValueError(f"string of length {n} runs past the message")
-        s = bytes(self.buf[self.off:self.off + n - 1]).decode("utf-8")
-        self.off += n
-        return s
-
-    def skip_sequence(self, fmt: str, align: int) -> None:
-        (n,) = self.take("I", 4)
-        if n:
-            self.off += (-(self.off - 4)) % align
-            self.off += n * struct.calcsize("<" + fmt)
-            if self.off > len(self.buf):
-                raise ValueError("sequence runs past the message")
-
-
 def cdr_to_marker_rows(data: bytes | memoryview) -> list[MarkerRow]:
     """What a detection needs of each marker of serialized MarkerArray bytes (every field is walked)."""
-    r = _Reader(data)
+    r = CdrReader(data)
     rows = []
     try:
         (count,) = r.take("I", 4)

@@ -1,4 +1,4 @@
-"""Refilled serialized templates give exactly the messages the conversions build."""
+"""Refilled serialized templates give exactly the messages the conversions build; the readers read them back."""
 
 from __future__ import annotations
 
@@ -48,3 +48,47 @@ def test_bad_template_or_stamp_is_refused() -> None:
         CdrTemplate(Clock(), 1)
     with pytest.raises(ValueError, match="stamp"):
         PanTemplate().pan(0.1, float("nan"))
+
+
+# --------------------------------------------------------------------------- readers (cdr_reader.py)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_readers_agree_with_the_message_conversions(seed) -> None:
+    from swarm_formation.nodes.cdr_reader import joint_states_cdr_to_pan, odom_cdr_to_pose
+
+    rng = np.random.default_rng(seed)
+    pose, twist, t = rng.normal(size=3) * 2, rng.normal(size=3), float(rng.integers(0, 10**5)) / 25
+    msg = cv.odom_msg(pose, twist, t, "odom" * seed, "base_link")
+    msg.pose.covariance = list(rng.normal(size=36))
+    stamp, got = odom_cdr_to_pose(bytes(serialize_message(msg)))
+    assert stamp == cv.stamp_key(msg.header.stamp)
+    np.testing.assert_array_equal(got, cv.odom_to_pose(msg))
+    js = JointState(name=["wheel_left", "camera_pan", "wheel_right"][: 2 + seed % 2],
+                    position=list(rng.normal(size=2 + seed % 2)), velocity=[1.0] * seed)
+    js.header.stamp = cv.to_stamp(t)
+    js.header.frame_id = "x" * seed
+    stamp, yaw = joint_states_cdr_to_pan(bytes(serialize_message(js)))
+    assert stamp == cv.stamp_key(js.header.stamp) and yaw == cv.msg_to_pan(js)
+
+
+def test_readers_reject_bad_bytes() -> None:
+    from swarm_formation.nodes.cdr_reader import joint_states_cdr_to_pan, odom_cdr_to_pose
+
+    good_odom = bytes(serialize_message(cv.odom_msg(np.zeros(3), np.zeros(3), 1.0, "odom", "base")))
+    for bad in (b"", good_odom[:20], good_odom[:60]):
+        with pytest.raises(ValueError):
+            odom_cdr_to_pose(bad)
+    zero_q = cv.odom_msg(np.zeros(3), np.zeros(3), 1.0, "odom", "base")
+    zero_q.pose.pose.orientation.w = 0.0
+    with pytest.raises(ValueError, match="quaternion"):
+        odom_cdr_to_pose(bytes(serialize_message(zero_q)))
+    with pytest.raises(ValueError, match="camera_pan"):
+        joint_states_cdr_to_pan(bytes(serialize_message(JointState(name=["other"], position=[0.1]))))
+    with pytest.raises(ValueError, match="camera_pan"):
+        joint_states_cdr_to_pan(bytes(serialize_message(JointState(name=["camera_pan"]))))
+    nan = bytes(serialize_message(JointState(name=["camera_pan"], position=[float("nan")])))
+    with pytest.raises(ValueError, match="finite"):
+        joint_states_cdr_to_pan(nan)
+    with pytest.raises(ValueError):
+        joint_states_cdr_to_pan(nan[:-3])
