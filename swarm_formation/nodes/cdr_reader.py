@@ -72,6 +72,19 @@ def odom_cdr_to_pose(data: bytes | memoryview) -> tuple[int, np.ndarray]:
     return stamp, pose
 
 
+def twist_cdr_to_cmd(data: bytes | memoryview) -> np.ndarray:
+    """The body-frame command (3,) [vx, vy, wz] of serialized geometry_msgs/Twist."""
+    r = CdrReader(data)
+    try:
+        vx, vy, _vz, _wx, _wy, wz = r.take("6d", 8)
+    except struct.error as exc:
+        raise ValueError(f"truncated Twist ({exc})") from None
+    cmd = np.array([vx, vy, wz])
+    if not np.all(np.isfinite(cmd)):
+        raise ValueError(f"cmd_vel must be finite, got {cmd}")
+    return cmd
+
+
 def joint_states_cdr_to_pan(data: bytes | memoryview) -> tuple[int, float]:
     """(stamp in ns, ``camera_pan`` position in rad) of serialized sensor_msgs/JointState."""
     r = CdrReader(data)

@@ -22,6 +22,7 @@ from rclpy.serialization import serialize_message
 from swarm_formation.nodes import conversions as cv
 
 SENTINEL = 1.2345678901234567e-299  # a double no real message field holds
+_ENCAPSULATION_LE = b"\x00\x01\x00\x00"
 _STAMP_OFFSET = 4  # a header (or a builtin_interfaces/Time) opens the message, after the encapsulation
 
 
@@ -49,6 +50,12 @@ class CdrTemplate:
         if self.off >= 0:
             struct.pack_into(self.fmt, self.buf, self.off, *values)
         return bytes(self.buf)
+
+
+def twist_to_cdr(cmd) -> bytes:
+    """Serialized :func:`conversions.cmd_to_twist` (a Twist has no header: six doubles)."""
+    vx, vy, wz = (float(v) for v in np.asarray(cmd, dtype=float).reshape(3))
+    return _ENCAPSULATION_LE + struct.pack("<6d", vx, vy, 0.0, 0.0, 0.0, wz)
 
 
 def _pose_values(xyt) -> list[float]:

@@ -25,6 +25,7 @@ from visualization_msgs.msg import MarkerArray
 
 from swarm_formation.nodes import conversions as cv
 from swarm_formation.nodes.cdr_reader import joint_states_cdr_to_pan, odom_cdr_to_pose
+from swarm_formation.nodes.cdr_template import PanTemplate, twist_to_cdr
 from swarm_formation.nodes.detections_cdr import cdr_to_detections
 from swarm_formation.nodes.common import (StampMatcher, convert, pub_events, publisher_qos, run_node, sub_events,
                                          subscription_qos)
@@ -45,6 +46,7 @@ class ControllerNode(Node):
         streams = ("odom", "pan") if self.tracking else ("odom",)
         self.matcher = StampMatcher(streams, timeout_s=cfg.odom_timeout_s)
         self.status = None
+        self.pan_template = PanTemplate()  # outgoing messages as bytes (cdr_template.py)
         if self.tracking:
             self.pan_pub = self.create_publisher(JointState, "camera/pan_command", publisher_qos(cfg.lockstep),
                                                   **pub_events(cfg.lockstep))
@@ -94,8 +96,8 @@ class ControllerNode(Node):
                 yaw = side["pan"]
                 if pose is not None and yaw is not None:  # else (real time, no encoder yet): keep the pan
                     yaw = pan_for_controller(self.ctrl, pose, yaw, self.cfg.camera_hfov_rad)
-                    self.pan_pub.publish(cv.pan_msg(yaw, t_s))
-            self.pub.publish(cv.cmd_to_twist(cmd))
+                    self.pan_pub.publish(self.pan_template.pan(yaw, t_s))
+            self.pub.publish(twist_to_cdr(cmd))
             status = getattr(self.ctrl, "status", None)
             if status != self.status:
                 self.get_logger().info(f"t = {t_s:.2f} s: {status}")

@@ -52,6 +52,7 @@ from swarm_formation.core.scenario import Scenario, load_scenario
 from swarm_formation.core.world import World
 from swarm_formation.nodes import conversions as cv
 from swarm_formation.nodes.common import convert, lockstep_qos, pub_events, publisher_qos, sub_events, subscription_qos
+from swarm_formation.nodes.cdr_reader import joint_states_cdr_to_pan, twist_cdr_to_cmd
 from swarm_formation.nodes.cdr_template import CdrTemplate, OdomTemplate, PanTemplate, PoseArrayTemplate
 from swarm_formation.nodes.detections_cdr import detections_to_cdr
 from swarm_formation.nodes.image_cdr import image_to_cdr
@@ -147,12 +148,13 @@ class WorldNode(Node):
             self.pubs[rid] = p
             self.inbox[rid] = deque()
             self.pan_inbox[rid] = deque()
-            self.create_subscription(Twist, f"{ns}/cmd_vel", lambda msg, rid=rid: self.on_cmd(rid, msg),
-                                     subscription_qos(self.lockstep, depth=50), **se)
+            # raw=True: commands are read from their CDR bytes (cdr_reader.py).
+            self.create_subscription(Twist, f"{ns}/cmd_vel", lambda data, rid=rid: self.on_cmd(rid, data),
+                                     subscription_qos(self.lockstep, depth=50), raw=True, **se)
             if self.tracking:
                 self.create_subscription(JointState, f"{ns}/camera/pan_command",
-                                         lambda msg, rid=rid: self.on_pan(rid, msg),
-                                         subscription_qos(self.lockstep, depth=50), **se)
+                                         lambda data, rid=rid: self.on_pan(rid, data),
+                                         subscription_qos(self.lockstep, depth=50), raw=True, **se)
 
         self.executor_ = LeanExecutor(self)
         self.templates = {"clock": CdrTemplate(Clock()), "truth": PoseArrayTemplate(len(ids))}
@@ -181,11 +183,12 @@ class WorldNode(Node):
 
     # ------------------------------------------------------------------ callbacks
 
-    def on_pan(self, rid: int, msg: JointState) -> None:
-        yaw = convert(self, f"/robot{rid}/camera/pan_command", cv.msg_to_pan, msg)
-        if self.lockstep or yaw is not None:
-            # lock-step: a bad set-point still answers its frame (pan kept)
-            self.pan_inbox[rid].append((yaw, cv.from_stamp(msg.header.stamp)))
+    def on_pan(self, rid: int, data: bytes) -> None:
+        got = convert(self, f"/robot{rid}/camera/pan_command", joint_states_cdr_to_pan, data)
+        if got is not None:
+            self.pan_inbox[rid].append((got[1], got[0] / 1e9))  # (set-point, frame stamp s, as from_stamp)
+        elif self.lockstep:  # a bad set-point still answers its frame (pan kept)
+            self.pan_inbox[rid].append((None, None))
 
     def pop_pan(self, rid: int) -> tuple[float | None, float | None]:
         """(set-point, frame stamp) of the robot's next (lock-step) or newest (real time) pan command."""
@@ -198,8 +201,8 @@ class WorldNode(Node):
         q.clear()
         return item
 
-    def on_cmd(self, rid: int, msg: Twist) -> None:
-        cmd = convert(self, f"/robot{rid}/cmd_vel", cv.twist_to_cmd, msg)
+    def on_cmd(self, rid: int, data: bytes) -> None:
+        cmd = convert(self, f"/robot{rid}/cmd_vel", twist_cdr_to_cmd, data)
         self.bad_cmds += cmd is None
         self.cmds_received += 1
         if self.lockstep:

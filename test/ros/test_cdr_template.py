@@ -92,3 +92,18 @@ def test_readers_reject_bad_bytes() -> None:
         joint_states_cdr_to_pan(nan)
     with pytest.raises(ValueError):
         joint_states_cdr_to_pan(nan[:-3])
+
+
+def test_twist_both_ways() -> None:
+    from geometry_msgs.msg import Twist
+
+    from swarm_formation.nodes.cdr_reader import twist_cdr_to_cmd
+    from swarm_formation.nodes.cdr_template import twist_to_cdr
+
+    cmd = np.array([0.25, -0.125, 1.5])
+    same(twist_to_cdr(cmd), cv.cmd_to_twist(cmd), Twist)
+    np.testing.assert_array_equal(twist_cdr_to_cmd(bytes(serialize_message(cv.cmd_to_twist(cmd)))), cmd)
+    with pytest.raises(ValueError, match="finite"):
+        twist_cdr_to_cmd(twist_to_cdr([float("inf"), 0.0, 0.0]))
+    with pytest.raises(ValueError, match="truncated"):
+        twist_cdr_to_cmd(twist_to_cdr(cmd)[:20])
