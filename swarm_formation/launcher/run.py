@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import sys
@@ -39,6 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="override the scenario's seed")
     p.add_argument("--out", help="output directory (default: runs/<scenario>-<time>)")
     p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: a free random one)")
+    p.add_argument("--frame-timeout", type=float, default=60.0, metavar="S",
+                   help="lock-step: fail when a frame is not answered within S wall seconds (0: wait forever; "
+                        "default: %(default)s)")
     p.add_argument("--robots", help="comma-separated robot ids whose nodes to start here (default: all)")
     p.add_argument("--export-params", metavar="DIR",
                    help="write robot<i>.yaml params files for real robots into DIR and exit")
@@ -140,6 +144,9 @@ def main(argv: list[str] | None = None) -> int:
         for path in export_params(sc, args.export_params, robot_ids=robots):
             print(f"wrote {path}")
         return 0
+    if not (math.isfinite(args.frame_timeout) and args.frame_timeout >= 0):
+        print(f"error: --frame-timeout must be >= 0 s, got {args.frame_timeout}", file=sys.stderr)
+        return 2
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         print(f"error: --domain-id must be 0..232, got {args.domain_id}", file=sys.stderr)
         return 2
@@ -208,7 +215,8 @@ class Run:
         files = write_params(sc, out, self.robots, lockstep=self.lockstep)
         world_params = {"/world": {"ros__parameters": {
             "scenario": str(Path(sc.path).resolve()), "lockstep": self.lockstep, "out_dir": str(out.resolve()),
-            "duration_s": float(sc.timing.duration_s), "seed": int(sc.seed)}}}
+            "duration_s": float(sc.timing.duration_s), "seed": int(sc.seed),
+            "frame_timeout_s": float(self.args.frame_timeout)}}}
         (out / "params" / "world.yaml").write_text(yaml.safe_dump(world_params), encoding="utf-8")
         recorder = recording.start_recorder(self, env)  # subscribed before the world publishes anything
         self.spawn("world", "world", ["-r", "__node:=world", "--params-file", str(out / "params" / "world.yaml")],
@@ -248,6 +256,9 @@ class Run:
                 code = world.poll()
                 if code is not None:
                     world.thread.join(timeout=2.0)
+                    if code == 3:  # nodes/world.py EXIT_STALLED
+                        return self._fail("world gave up: a frame went unanswered (the world's log names the "
+                                          "robot)", 1)
                     if code != 0:
                         return self._fail(f"node died: world (exit code {code})", 1)
                     return self._finish()

@@ -71,8 +71,10 @@ WORLD_PARAMS = {
     "stop_at_goal": True,
     "status_period_s": 0.2,  # wall seconds between /sim/status messages
     "startup_timeout_s": 0.0,  # > 0: give up waiting for the nodes after this long (exit 1)
+    "frame_timeout_s": 60.0,  # lock-step, > 0: give up when a frame is not answered after this long (exit 3)
 }
 WAIT_LOG_PERIOD_S = 5.0
+EXIT_STALLED = 3  # lock-step: a frame went unanswered for frame_timeout_s (the launcher names it)
 
 
 def scenario_with_overrides(sc: Scenario, *, duration_s: float | None = None, seed: int | None = None) -> Scenario:
@@ -114,6 +116,8 @@ class WorldNode(Node):
         self.stop_at_goal = bool(v["stop_at_goal"])
         self.status_period_s = float(v["status_period_s"])
         self.startup_timeout_s = float(v["startup_timeout_s"])
+        self.frame_timeout_s = float(v["frame_timeout_s"])
+        self.stalled = False
         self.world = World(sc, sensing=v["sensing"] or None)
         self.camera = self.world.sensing == "camera"
         self.pan_joint = sc.camera.pan != "fixed"
@@ -354,6 +358,8 @@ class WorldNode(Node):
         if rclpy.ok(context=self.context):
             self.publish_status(done=True)
             self.spin_for(0.1)
+        if self.stalled and not interrupted:
+            raise SystemExit(EXIT_STALLED)
         if not ok and not interrupted:
             raise SystemExit(1)
 
@@ -364,7 +370,7 @@ class WorldNode(Node):
             if self.step_truth(t_k):
                 break
             self.publish_frame(t_k)
-            waited_since = time.monotonic()
+            waited_since = frame_sent = time.monotonic()
             while True:
                 missing = [rid for rid in self.wait_ids
                            if not self.inbox[rid] or (self.tracking and not self.pan_inbox[rid])]
@@ -372,6 +378,13 @@ class WorldNode(Node):
                     break
                 if not rclpy.ok(context=self.context):
                     raise ExternalShutdownException()
+                if self.frame_timeout_s > 0 and time.monotonic() - frame_sent > self.frame_timeout_s:
+                    # Matched but silent (a node hung, or its endpoints half-discovered): fail, do not hang.
+                    self.get_logger().error(f"frame {k} (t = {t_k:.2f} s): no cmd_vel from "
+                                            f"{', '.join(f'robot{r}' for r in missing)} after "
+                                            f"{self.frame_timeout_s:g} s; giving up")
+                    self.stalled = True
+                    return
                 if time.monotonic() - waited_since > WAIT_LOG_PERIOD_S:
                     self.get_logger().warning(f"frame {k} (t = {t_k:.2f} s): still waiting for cmd_vel of "
                                               f"{', '.join(f'robot{r}' for r in missing)}")

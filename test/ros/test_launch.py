@@ -159,6 +159,27 @@ def test_killing_a_node_is_reported(tmp_path, domain_id):
     assert not [p["pid"] for p in info["processes"].values() if pid_alive(p["pid"])]
 
 
+def test_a_node_that_stops_answering_fails_the_run_instead_of_hanging(tmp_path, domain_id):
+    scenario = short_fig5(tmp_path, duration_s=600.0, shift=(40.0, 0.0))
+    out = tmp_path / "out"
+    run = Launch("--config", str(scenario), "--out", str(out), "--domain-id", str(domain_id), "--frame-timeout", "3")
+    line = run.wait_for_line("[launcher] started")
+    run.wait_for_line("all nodes matched")
+    pid = int(line.split("robot3/controller (")[1].split(")")[0])
+    os.kill(pid, signal.SIGSTOP)  # alive and matched, but silent
+    try:
+        code = run.wait()
+    finally:
+        try:
+            os.kill(pid, signal.SIGCONT)
+        except ProcessLookupError:
+            pass  # the launcher has killed it already
+    assert code == 1, run.output
+    assert "world gave up" in run.output and "no cmd_vel from robot3" in run.output
+    info = json.loads((out / "launcher.json").read_text())
+    assert not [p["pid"] for p in info["processes"].values() if pid_alive(p["pid"])]
+
+
 def test_realtime_completes(tmp_path, domain_id):
     scenario = short_fig5(tmp_path, duration_s=6.0)
     out = tmp_path / "out"
