@@ -303,8 +303,10 @@ class WorldNode(Node):
         self.clock_pub.publish(tpl["clock"].fill(t_k))
         self.truth_pub.publish(tpl["truth"].poses(self.world.ground_truth(), t_k))
         w = self.world
-        wall = time.monotonic()
         for n, rid in enumerate(self.sc.robot_ids):
+            # Capture time of this robot's frame: its own camera would expose it now, not when the
+            # world began rendering every robot's frame one after the other.
+            wall = time.monotonic()
             p = self.pubs[rid]
             base = f"robot{rid}/base_link"
             p["odom"].publish(tpl[rid, "odom"].odom(w.odom(rid), w.applied[n], t_k))
