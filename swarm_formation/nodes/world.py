@@ -17,8 +17,11 @@ Lock-step (default): frame k is exactly one iteration of ``core.simulator``::
     wait for one cmd_vel (and pan_command) from every robot in wait_for_robots
     world.command(i, cmd_i, t_k, pan_i)                 (applied at t_k + delay)
 
-Real time: frames go out on the wall clock at the frame rate; each cmd_vel that
-arrives is applied at max(capture stamp + delay, now); nothing waits.
+Real time: frames go out on the wall clock at the frame rate, robot n's camera
+n/M of a frame period after robot 1's (``camera_sync: staggered``, the default:
+unsynchronised cameras, as on real robots) or all at once (``synchronous``);
+each cmd_vel that arrives is applied at max(capture stamp + delay, now); nothing
+waits.
 
 At the end (goal reached and settled, or duration) it writes ``summary.json``
 (core ``metrics.summarize`` keys), ``trajectory.csv``/``.npz`` and
@@ -71,6 +74,7 @@ WORLD_PARAMS = {
     "stop_at_goal": True,
     "status_period_s": 0.2,  # wall seconds between /sim/status messages
     "startup_timeout_s": 0.0,  # > 0: give up waiting for the nodes after this long (exit 1)
+    "camera_sync": "staggered",  # real time: 'staggered' (robot n captures n/M of a period late) | 'synchronous'
     "frame_timeout_s": 60.0,  # lock-step, > 0: give up when a frame is not answered after this long (exit 3)
 }
 WAIT_LOG_PERIOD_S = 5.0
@@ -117,6 +121,9 @@ class WorldNode(Node):
         self.status_period_s = float(v["status_period_s"])
         self.startup_timeout_s = float(v["startup_timeout_s"])
         self.frame_timeout_s = float(v["frame_timeout_s"])
+        if v["camera_sync"] not in ("staggered", "synchronous"):
+            raise ValueError(f"parameter 'camera_sync' must be staggered or synchronous, got {v['camera_sync']!r}")
+        self.stagger = v["camera_sync"] == "staggered"
         self.stalled = False
         self.world = World(sc, sensing=v["sensing"] or None)
         self.camera = self.world.sensing == "camera"
@@ -176,6 +183,7 @@ class WorldNode(Node):
         # real-time bookkeeping: per robot the frames awaiting their command (stamp, wall sent)
         self.awaiting: dict[int, deque] = {rid: deque() for rid in ids}
         self.latencies_s: list[float] = []
+        self.latency_stamps_s: list[float] = []  # capture stamp of each latency sample
         self.frames_sent = 0
         self.cmds_received = 0
         self.frames_skipped = 0
@@ -223,6 +231,7 @@ class WorldNode(Node):
         if sent:
             stamp, wall = sent.popleft()
             self.latencies_s.append(time.monotonic() - wall)
+            self.latency_stamps_s.append(stamp)
             self.answered += 1
         if cmd is None:
             return
@@ -298,34 +307,39 @@ class WorldNode(Node):
 
     def publish_frame(self, t_k: float) -> None:
         """Clock, ground truth and every robot's sensors at t_k (rendered in robot order: one noise stream)."""
-        # Per-frame messages go out as bytes refilled in serialized templates (cdr_template.py).
-        tpl = self.templates
-        self.clock_pub.publish(tpl["clock"].fill(t_k))
-        self.truth_pub.publish(tpl["truth"].poses(self.world.ground_truth(), t_k))
-        w = self.world
-        for n, rid in enumerate(self.sc.robot_ids):
-            # Capture time of this robot's frame: its own camera would expose it now, not when the
-            # world began rendering every robot's frame one after the other.
-            wall = time.monotonic()
-            p = self.pubs[rid]
-            base = f"robot{rid}/base_link"
-            p["odom"].publish(tpl[rid, "odom"].odom(w.odom(rid), w.applied[n], t_k))
-            yaw = w.camera_yaw_body(rid)
-            if self.pan_joint:
-                p["pan"].publish(tpl[rid, "pan"].pan(yaw, t_k))
-            if self.camera:
-                p["info"].publish(tpl[rid, "info"].fill(t_k))
-                # CDR bytes built directly: rclpy's serializer costs 0.6 ms per 755 KB frame.
-                p["image"].publish(image_to_cdr(w.render(rid), t_k, f"robot{rid}/camera"))
-            else:
-                heights = {r.id: r.marker_height_m for r in self.sc.robots}
-                p["dets"].publish(detections_to_cdr(w.ideal_detections(rid, t_k), t_k, base, heights,
-                                                    self.sc.obstacle_height_m))
-            if not self.lockstep:
-                self.awaiting[rid].append((t_k, wall))
-                while len(self.awaiting[rid]) > 50:  # never answered: dropped on the way
-                    self.awaiting[rid].popleft()
+        self.publish_clock_truth(t_k)
+        for n in range(len(self.sc.robot_ids)):
+            self.publish_sensors(n, t_k)
         self.frames_sent += 1
+
+    def publish_clock_truth(self, t_k: float) -> None:
+        # Per-frame messages go out as bytes refilled in serialized templates (cdr_template.py).
+        self.clock_pub.publish(self.templates["clock"].fill(t_k))
+        self.truth_pub.publish(self.templates["truth"].poses(self.world.ground_truth(), t_k))
+
+    def publish_sensors(self, n: int, t_s: float) -> None:
+        """Robot n's odometry, pan angle and camera frame (or ideal detections), captured now, stamped t_s."""
+        tpl, w = self.templates, self.world
+        rid = self.sc.robot_ids[n]
+        wall = time.monotonic()  # capture time of this robot's frame
+        p = self.pubs[rid]
+        base = f"robot{rid}/base_link"
+        p["odom"].publish(tpl[rid, "odom"].odom(w.odom(rid), w.applied[n], t_s))
+        yaw = w.camera_yaw_body(rid)
+        if self.pan_joint:
+            p["pan"].publish(tpl[rid, "pan"].pan(yaw, t_s))
+        if self.camera:
+            p["info"].publish(tpl[rid, "info"].fill(t_s))
+            # CDR bytes built directly: rclpy's serializer costs 0.6 ms per 755 KB frame.
+            p["image"].publish(image_to_cdr(w.render(rid), t_s, f"robot{rid}/camera"))
+        else:
+            heights = {r.id: r.marker_height_m for r in self.sc.robots}
+            p["dets"].publish(detections_to_cdr(w.ideal_detections(rid, t_s), t_s, base, heights,
+                                                self.sc.obstacle_height_m))
+        if not self.lockstep:
+            self.awaiting[rid].append((t_s, wall))
+            while len(self.awaiting[rid]) > 50:  # never answered: dropped on the way
+                self.awaiting[rid].popleft()
 
     def step_truth(self, t_k: float) -> bool:
         """Advance to t_k and log; True when the run is over (goal reached and settled)."""
@@ -402,28 +416,44 @@ class WorldNode(Node):
 
     def run_realtime(self) -> None:
         period = self.sc.timing.frame_period_s
-        n = self.n_frames()
+        M = len(self.sc.robot_ids)
+        # Robot n's camera captures at t_k + phase[n]: unsynchronised cameras, as on real robots
+        # (staggered, default), or all at t_k (synchronous: every period then opens with a burst of
+        # all robots' rendering, estimation and control that each robot's answer waits in).
+        phase = [n * period / M if self.stagger else 0.0 for n in range(M)]
+        n_frames = self.n_frames()
         k = 0
-        while k < n:
+        while k < n_frames:
             t_k = self.world.frame_time(k)
-            while True:
-                if not rclpy.ok(context=self.context):
-                    raise ExternalShutdownException()
-                ahead = (t_k - self.sim_now()) / self.rate
-                if ahead <= 0:
-                    break
-                self.spin_for(min(ahead, 0.05))
+            self.wait_until(t_k)
             behind = int((self.sim_now() - t_k) / period)
             if behind > 0:  # too slow to keep the frame rate: skip, do not queue up
                 self.frames_skipped += behind
-                k = min(k + behind, n - 1)
+                k = min(k + behind, n_frames - 1)
                 t_k = self.world.frame_time(k)
             self.k = k
             if self.step_truth(t_k):
                 break
-            self.publish_frame(t_k)
+            self.publish_clock_truth(t_k)
+            for n in range(M):
+                t_n = t_k + phase[n]
+                if phase[n] > 0:
+                    self.wait_until(t_n)
+                    self.world.advance(max(t_n, self.world.t_s))
+                self.publish_sensors(n, t_n)
+            self.frames_sent += 1
             self.publish_status()
             k += 1
+
+    def wait_until(self, t_s: float) -> None:
+        """Serve callbacks until sim time t_s (real time)."""
+        while True:
+            if not rclpy.ok(context=self.context):
+                raise ExternalShutdownException()
+            ahead = (t_s - self.sim_now()) / self.rate
+            if ahead <= 0:
+                return
+            self.spin_for(min(ahead, 0.05))
 
     def write_outputs(self, interrupted: bool) -> None:
         wall = time.monotonic() - self.t_run0
@@ -433,6 +463,9 @@ class WorldNode(Node):
                             min_obstacle_clearance_m=w.min_obstacle_clearance_m, collision_events=w.collisions)
         summary["sensing"] = w.sensing
         lat = np.array(self.latencies_s) * 1000.0
+        # Also without the first second: the first frames meet caches, allocators and
+        # subscriptions that are still matching (reported separately, never instead).
+        steady = lat[np.array(self.latency_stamps_s) >= 1.0] if lat.size else lat
         stats = {
             "mode": "lockstep" if self.lockstep else "realtime",
             "interrupted": interrupted,
@@ -444,6 +477,8 @@ class WorldNode(Node):
             "frames_skipped": self.frames_skipped,
             "latency_ms": {"median": float(np.median(lat)), "p99": float(np.percentile(lat, 99)),
                            "max": float(lat.max()), "n": int(lat.size)} if lat.size else None,
+            "latency_after_1s_ms": {"median": float(np.median(steady)), "p99": float(np.percentile(steady, 99)),
+                                    "max": float(steady.max()), "n": int(steady.size)} if steady.size else None,
         }
         if not self.lockstep:
             # Frames with no command back (not counting the last frames still in flight at the end).
