@@ -65,9 +65,14 @@ def main() -> int:
             print(f"{name:<12} {m:>3} run failed (exit {r['exit']})")
             continue
         n_proc = len(lj.get("processes", {}))
+        # The launcher's own measure (from its start); on very short runs it can miss the world's
+        # "matched" status, and then the world's measure (from the world node's start) stands in.
         startup = lj.get("startup_s")
+        if startup is None and r["world_stats"]:
+            startup = r["world_stats"].get("startup_s")
+        startup_txt = "-" if startup is None else f"{startup:.2f}"
         print(f"{name:<12} {m:>3} {n_proc:>9} {s['sim_time_s']:>6.1f} {s['wall_time_s']:>7.2f} "
-              f"{s['real_time_factor']:>12.2f} {startup if startup is None else round(startup, 2):>11}")
+              f"{s['real_time_factor']:>12.2f} {startup_txt:>11}")
     if not args.skip_realtime:
         r = run(REPO / "config" / "paper_fig6.yaml", tmp / "realtime_fig6", args.realtime_duration, "--realtime")
         st = r["world_stats"]

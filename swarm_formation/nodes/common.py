@@ -123,6 +123,21 @@ def convert(node, topic: str, fn: Callable[[Any], Any], msg: Any) -> Any:
         return None
 
 
+def _quiet_garbage_collector() -> None:
+    """Move what start-up allocated out of the collector's sight, and collect the rest less often.
+
+    A full collection walks every tracked object (rclpy's, numpy's, the run's logs):
+    tens of milliseconds in the middle of a frame. What a node holds after start-up
+    lives as long as the node, so it is frozen; the per-frame garbage is mostly
+    freed by reference counting and needs the cycle collector rarely.
+    """
+    import gc
+
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(50_000, 50, 100)
+
+
 def run_node(build: Callable[[], Any], spin: Callable[[Any], None] | None = None) -> int:
     """The Jazzy main(): init, build the node, spin (or ``spin(node)``), shut down cleanly.
 
@@ -136,6 +151,7 @@ def run_node(build: Callable[[], Any], spin: Callable[[Any], None] | None = None
     code = 0
     try:
         node = build()
+        _quiet_garbage_collector()
         if spin is None:
             from swarm_formation.nodes.executor import LeanExecutor
 
