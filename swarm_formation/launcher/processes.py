@@ -39,6 +39,51 @@ def ros_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str
     return env
 
 
+SHM_DIR = Path("/dev/shm")
+
+
+def clean_stale_shm(shm_dir: Path = SHM_DIR) -> int:
+    """Remove Fast DDS shared-memory files that no live process holds; returns how many.
+
+    A DDS process killed with SIGKILL (a crash, the recorder test, Ctrl-C twice) leaves
+    its segments, ports and their locks in /dev/shm. A later participant that draws
+    the same port number then fails "open_and_lock_file" and cannot receive through
+    shared memory: a lock-step run waits forever for that robot's answer. Files some
+    process still has open or mapped (any run in progress, any domain) are kept.
+    """
+    if not shm_dir.is_dir():
+        return 0
+    names = [p for p in shm_dir.iterdir() if p.name.startswith(("fastrtps_", "sem.fastrtps_"))]
+    if not names:
+        return 0
+    in_use: set[str] = set()
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            for fd in (proc / "fd").iterdir():
+                try:
+                    in_use.add(os.readlink(fd))
+                except OSError:
+                    pass
+            with open(proc / "maps", encoding="utf-8", errors="replace") as f:
+                for line in f:
+                    if str(shm_dir) in line:
+                        in_use.add(line.split(None, 5)[-1].strip())
+        except OSError:  # gone, or not ours to read
+            continue
+    removed = 0
+    for path in names:
+        if str(path) in in_use:
+            continue
+        try:
+            path.unlink()
+            removed += 1
+        except OSError:
+            pass
+    return removed
+
+
 def domain_in_use(domain_id: int) -> bool:
     """True if a DDS participant already holds this domain's first unicast discovery port on localhost."""
     port = 7400 + 250 * domain_id + 10  # RTPS: PB + DG * d + d1 (participant 0's metatraffic unicast)

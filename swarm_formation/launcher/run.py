@@ -25,7 +25,8 @@ import yaml
 
 from swarm_formation.core.errors import ScenarioError
 from swarm_formation.core.scenario import load_scenario, vision_report
-from swarm_formation.launcher.processes import REPO, Child, free_domain_id, node_argv, ros_env, stop_all
+from swarm_formation.launcher.processes import (REPO, Child, clean_stale_shm, free_domain_id, node_argv, ros_env,
+                                                 stop_all)
 from swarm_formation.nodes.params import export_params, robot_params
 from swarm_formation.recording import launch as recording
 
@@ -190,6 +191,10 @@ class Run:
             (out / stale).unlink(missing_ok=True)
         for line in vision_report(sc):
             self.console.line(f"[vision] {line}")
+        stale = clean_stale_shm()
+        if stale:
+            self.console.line(f"[launcher] removed {stale} stale Fast DDS shared-memory files from /dev/shm "
+                              "(left by killed DDS processes)")
         mode = "lock-step (sim time)" if self.lockstep else "real time"
         self.console.line(f"[launcher] scenario {sc.name} ({sc.path}), {len(sc.robots)} robots, {mode}, "
                           f"ROS_DOMAIN_ID {self.domain}, output {out}")

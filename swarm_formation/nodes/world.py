@@ -247,24 +247,35 @@ class WorldNode(Node):
         self.executor_.spin_once(max(timeout_s, 0.0))
 
     def missing_endpoints(self) -> list[str]:
-        """What the run still waits for before frame 0 (nodes not yet matched)."""
+        """What the run still waits for before frame 0 (nodes not yet matched).
+
+        A writer is ready when the robot's own node subscribes its topic and the writer has
+        matched every reader the graph shows: counting matched readers alone let the
+        recorder's subscription stand in for a controller that had not matched yet.
+        """
         out = []
         for rid in self.wait_ids:
-            p = self.pubs[rid]
-            if self.count_publishers(f"/robot{rid}/cmd_vel") < 1:
+            p, ns = self.pubs[rid], f"/robot{rid}"
+            if self.count_publishers(f"{ns}/cmd_vel") < 1:
                 out.append(f"robot{rid}/controller (cmd_vel)")
-            if p["odom"].get_subscription_count() < 1:
+            if not self._writer_ready(p["odom"], f"{ns}/odom", ns, 1):
                 out.append(f"robot{rid}/controller (odom)")
-            if self.camera and p["image"].get_subscription_count() < 1:
+            if self.camera and not self._writer_ready(p["image"], f"{ns}/camera/image_raw", ns, 1):
                 out.append(f"robot{rid}/depth_estimator (camera/image_raw)")
-            if not self.camera and p["dets"].get_subscription_count() < 1:
+            if not self.camera and not self._writer_ready(p["dets"], f"{ns}/detections", ns, 1):
                 out.append(f"robot{rid}/controller (detections)")
             readers = int(self.camera) + int(self.tracking)  # estimator reads the pan; a tracking controller too
-            if self.pan_joint and p["pan"].get_subscription_count() < readers:
+            if self.pan_joint and not self._writer_ready(p["pan"], f"{ns}/joint_states", ns, readers):
                 out.append(f"robot{rid} (joint_states)")
-            if self.tracking and self.count_publishers(f"/robot{rid}/camera/pan_command") < 1:
+            if self.tracking and self.count_publishers(f"{ns}/camera/pan_command") < 1:
                 out.append(f"robot{rid}/controller (camera/pan_command)")
         return out
+
+    def _writer_ready(self, pub, topic: str, ns: str, own_readers: int) -> bool:
+        """The robot's ``own_readers`` subscriptions exist and ``pub`` has matched every reader of ``topic``."""
+        infos = self.get_subscriptions_info_by_topic(topic)
+        own = sum(1 for i in infos if i.node_namespace == ns)
+        return own >= own_readers and pub.get_subscription_count() >= max(len(infos), own_readers)
 
     def wait_for_nodes(self) -> bool:
         last_log = time.monotonic()
