@@ -252,6 +252,8 @@ class Run:
         node.create_subscription(String, "/sim/status", self.on_status, 10)
         from rclpy.executors import SingleThreadedExecutor
 
+        from swarm_formation.nodes.world import EXIT_STALLED
+
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         world = self.children[0]
@@ -261,7 +263,7 @@ class Run:
                 code = world.poll()
                 if code is not None:
                     world.thread.join(timeout=2.0)
-                    if code == 3:  # nodes/world.py EXIT_STALLED
+                    if code == EXIT_STALLED:
                         return self._fail("world gave up: a frame went unanswered (the world's log names the "
                                           "robot)", 1)
                     if code != 0:

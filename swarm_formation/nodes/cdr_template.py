@@ -12,7 +12,6 @@ those bytes, which the publisher sends as they are (``publish(bytes)``).
 
 from __future__ import annotations
 
-import math
 import struct
 from typing import Sequence
 
@@ -22,7 +21,6 @@ from rclpy.serialization import serialize_message
 from swarm_formation.nodes import conversions as cv
 
 SENTINEL = 1.2345678901234567e-299  # a double no real message field holds
-_ENCAPSULATION_LE = b"\x00\x01\x00\x00"
 _STAMP_OFFSET = 4  # a header (or a builtin_interfaces/Time) opens the message, after the encapsulation
 
 
@@ -43,10 +41,7 @@ class CdrTemplate:
 
     def fill(self, stamp_s: float, values: Sequence[float] = ()) -> bytes:
         """The message bytes with this stamp and these doubles."""
-        if not math.isfinite(stamp_s) or stamp_s < 0:
-            raise ValueError(f"stamp must be finite and >= 0 s, got {stamp_s}")
-        total = round(stamp_s * cv.NS_PER_S)
-        struct.pack_into("<iI", self.buf, _STAMP_OFFSET, total // cv.NS_PER_S, total % cv.NS_PER_S)
+        struct.pack_into("<iI", self.buf, _STAMP_OFFSET, *cv.stamp_parts(stamp_s))
         if self.off >= 0:
             struct.pack_into(self.fmt, self.buf, self.off, *values)
         return bytes(self.buf)
@@ -55,7 +50,7 @@ class CdrTemplate:
 def twist_to_cdr(cmd) -> bytes:
     """Serialized :func:`conversions.cmd_to_twist` (a Twist has no header: six doubles)."""
     vx, vy, wz = (float(v) for v in np.asarray(cmd, dtype=float).reshape(3))
-    return _ENCAPSULATION_LE + struct.pack("<6d", vx, vy, 0.0, 0.0, 0.0, wz)
+    return cv.ENCAPSULATION_LE + struct.pack("<6d", vx, vy, 0.0, 0.0, 0.0, wz)
 
 
 def _pose_values(xyt) -> list[float]:

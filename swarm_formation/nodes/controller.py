@@ -23,7 +23,6 @@ from sensor_msgs.msg import JointState
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
-from swarm_formation.nodes import conversions as cv
 from swarm_formation.nodes.cdr_reader import joint_states_cdr_to_pan, odom_cdr_to_pose
 from swarm_formation.nodes.cdr_template import PanTemplate, twist_to_cdr
 from swarm_formation.nodes.detections_cdr import cdr_to_detections

@@ -35,12 +35,21 @@ CAMERA_PAN_JOINT = "camera_pan"
 # --------------------------------------------------------------------------- time
 
 
-def to_stamp(t_s: float) -> Time:
-    """A ROS time from seconds (>= 0)."""
+ENCAPSULATION_LE = b"\x00\x01\x00\x00"  # XCDR1 little-endian: the header of every serialized message here
+
+
+def stamp_parts(t_s: float) -> tuple[int, int]:
+    """(sec, nanosec) of a ROS time from seconds (>= 0); ValueError otherwise."""
     if not math.isfinite(t_s) or t_s < 0:
         raise ValueError(f"stamp must be finite and >= 0 s, got {t_s}")
     total = round(t_s * NS_PER_S)
-    return Time(sec=total // NS_PER_S, nanosec=total % NS_PER_S)
+    return total // NS_PER_S, total % NS_PER_S
+
+
+def to_stamp(t_s: float) -> Time:
+    """A ROS time from seconds (>= 0)."""
+    sec, nsec = stamp_parts(t_s)
+    return Time(sec=sec, nanosec=nsec)
 
 
 def from_stamp(stamp: Time) -> float:

@@ -14,15 +14,13 @@ zeros here, left uninitialised by Fast CDR).
 
 from __future__ import annotations
 
-import math
 import struct
 from typing import Iterable
 
 from swarm_formation.core.detections import ROBOT, Detection
 from swarm_formation.nodes.cdr_reader import CdrReader
-from swarm_formation.nodes.conversions import NS_PER_S, MarkerRow, markers_to_detections
+from swarm_formation.nodes.conversions import ENCAPSULATION_LE, NS_PER_S, MarkerRow, markers_to_detections, stamp_parts
 
-_ENCAPSULATION_LE = b"\x00\x01\x00\x00"
 _ADD, _DELETEALL, _CYLINDER = 0, 3, 3  # visualization_msgs/Marker constants
 
 
@@ -30,7 +28,7 @@ class _Writer:
     """Appends CDR primitives, aligned from the end of the encapsulation header."""
 
     def __init__(self) -> None:
-        self.parts: list[bytes] = [_ENCAPSULATION_LE]
+        self.parts: list[bytes] = [ENCAPSULATION_LE]
         self.off = 0
 
     def align(self, n: int) -> None:
@@ -80,10 +78,7 @@ class _Writer:
 def detections_to_cdr(dets: Iterable[Detection], stamp_s: float, frame_id: str,
                       robot_heights_m: dict[int, float], obstacle_height_m: float) -> bytes:
     """The serialized MarkerArray of :func:`conversions.detections_to_msg` (same markers, same layout)."""
-    if not math.isfinite(stamp_s) or stamp_s < 0:
-        raise ValueError(f"stamp must be finite and >= 0 s, got {stamp_s}")
-    total = round(stamp_s * NS_PER_S)
-    sec, nsec = total // NS_PER_S, total % NS_PER_S
+    sec, nsec = stamp_parts(stamp_s)
     dets = list(dets)
     w = _Writer()
     w.pack("I", 4, 1 + len(dets))

@@ -10,14 +10,12 @@ rosbag2 write it (checked against ``rclpy.serialization`` in the tests).
 
 from __future__ import annotations
 
-import math
 import struct
 from dataclasses import dataclass
 
 import numpy as np
 
-_ENCAPSULATION_LE = b"\x00\x01\x00\x00"
-_NS_PER_S = 1_000_000_000
+from swarm_formation.nodes.conversions import ENCAPSULATION_LE, NS_PER_S, stamp_parts
 
 
 @dataclass(frozen=True)
@@ -50,11 +48,9 @@ def image_to_cdr(img: np.ndarray, stamp_s: float, frame_id: str, encoding: str =
     if not isinstance(img, np.ndarray) or img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
         raise ValueError(f"image must be an HxWx3 uint8 array, got {getattr(img, 'dtype', type(img))} "
                          f"{getattr(img, 'shape', '')}")
-    if not math.isfinite(stamp_s) or stamp_s < 0:
-        raise ValueError(f"stamp must be finite and >= 0 s, got {stamp_s}")
-    total = round(stamp_s * _NS_PER_S)
+    sec, nsec = stamp_parts(stamp_s)
     h, w = int(img.shape[0]), int(img.shape[1])
-    parts = [struct.pack("<iI", total // _NS_PER_S, total % _NS_PER_S)]
+    parts = [struct.pack("<iI", sec, nsec)]
     off = 8
     s, off = _string(frame_id, off)
     parts += [s, _pad(off, 4)]
@@ -68,7 +64,7 @@ def image_to_cdr(img: np.ndarray, stamp_s: float, frame_id: str, encoding: str =
     off += (-off) % 4
     parts.append(struct.pack("<II", 3 * w, h * w * 3))  # step, data length
     # One copy of the pixels: join reads the array's buffer directly.
-    return b"".join([_ENCAPSULATION_LE, *parts, np.ascontiguousarray(img).data])
+    return b"".join([ENCAPSULATION_LE, *parts, np.ascontiguousarray(img).data])
 
 
 def cdr_to_image(data: bytes | memoryview) -> RawImage:
@@ -106,7 +102,7 @@ def cdr_to_image(data: bytes | memoryview) -> RawImage:
     img = pixels.reshape(height, step)[:, : 3 * width].reshape(height, width, 3)
     if encoding == "rgb8":
         img = img[:, :, ::-1]
-    return RawImage(stamp_ns=sec * _NS_PER_S + nsec, frame_id=frame_id, encoding=encoding, image=img)
+    return RawImage(stamp_ns=sec * NS_PER_S + nsec, frame_id=frame_id, encoding=encoding, image=img)
 
 
 def _read_string(body: memoryview, off: int) -> tuple[str, int]:

@@ -168,6 +168,7 @@ class WorldNode(Node):
                                          subscription_qos(self.lockstep, depth=50), raw=True, **se)
 
         self.executor_ = LeanExecutor(self)
+        self.marker_heights = {r.id: r.marker_height_m for r in sc.robots}  # ideal detections' markers
         self.templates = {"clock": CdrTemplate(Clock()), "truth": PoseArrayTemplate(len(ids))}
         for rid in ids:
             self.templates[rid, "odom"] = OdomTemplate(f"robot{rid}/odom", f"robot{rid}/base_link")
@@ -344,8 +345,7 @@ class WorldNode(Node):
             # CDR bytes built directly: rclpy's serializer costs 0.6 ms per 755 KB frame.
             p["image"].publish(image_to_cdr(w.render(rid), t_s, f"robot{rid}/camera"))
         else:
-            heights = {r.id: r.marker_height_m for r in self.sc.robots}
-            p["dets"].publish(detections_to_cdr(w.ideal_detections(rid, t_s), t_s, base, heights,
+            p["dets"].publish(detections_to_cdr(w.ideal_detections(rid, t_s), t_s, base, self.marker_heights,
                                                 self.sc.obstacle_height_m))
         if not self.lockstep:
             self.awaiting[rid].append((t_s, wall))
@@ -477,6 +477,11 @@ class WorldNode(Node):
         # Also without the first second: the first frames meet caches, allocators and
         # subscriptions that are still matching (reported separately, never instead).
         steady = lat[np.array(self.latency_stamps_s) >= 1.0] if lat.size else lat
+
+        def spread(ms: np.ndarray) -> dict | None:
+            return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)), "max": float(ms.max()),
+                    "n": int(ms.size)} if ms.size else None
+
         stats = {
             "mode": "lockstep" if self.lockstep else "realtime",
             "interrupted": interrupted,
@@ -486,10 +491,8 @@ class WorldNode(Node):
             "cmds_received": self.cmds_received,
             "bad_cmds": self.bad_cmds,
             "frames_skipped": self.frames_skipped,
-            "latency_ms": {"median": float(np.median(lat)), "p99": float(np.percentile(lat, 99)),
-                           "max": float(lat.max()), "n": int(lat.size)} if lat.size else None,
-            "latency_after_1s_ms": {"median": float(np.median(steady)), "p99": float(np.percentile(steady, 99)),
-                                    "max": float(steady.max()), "n": int(steady.size)} if steady.size else None,
+            "latency_ms": spread(lat),
+            "latency_after_1s_ms": spread(steady),
         }
         if not self.lockstep:
             # Frames with no command back (not counting the last frames still in flight at the end).
