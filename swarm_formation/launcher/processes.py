@@ -30,7 +30,7 @@ def ros_env(domain_id: int, base: dict[str, str] | None = None) -> dict[str, str
         env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
     # glibc serves buffers above 128 KB with mmap and unmaps them on free, so every
     # 755 KB camera frame (built, published, taken) page-faults its memory in again.
-    # Keeping such buffers in the heap: +8-19 % lock-step speed at M = 4 (docs/ROS.md).
+    # Keeping such buffers in the heap: 1.82 -> 1.97 x lock-step speed at M = 4 (docs/ROS.md).
     env.setdefault("MALLOC_MMAP_THRESHOLD_", str(16 * 1024 * 1024))
     env.setdefault("MALLOC_TRIM_THRESHOLD_", str(64 * 1024 * 1024))
     pythonpath = env.get("PYTHONPATH", "")
