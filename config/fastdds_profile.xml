@@ -16,6 +16,13 @@
     <transport_descriptor>
       <transport_id>udp</transport_id>
       <type>UDPv4</type>
+      <!-- Discovery on localhost is unicast: a participant announces itself to the ports of
+           participant ids 0..N-1 of the domain only, and two participants above N never find
+           each other. rmw_fastrtps's LOCALHOST setting uses N = 32; a run of M robots has
+           2 M + 3 participants, so at M = 16 the last robot's two nodes could stay deaf to each
+           other (docs/ROS.md, "Discovery of many participants"). This transport comes first, so
+           its N is the one used. 100 stays below the 120 ids a domain's ports leave room for. -->
+      <maxInitialPeersRange>100</maxInitialPeersRange>
     </transport_descriptor>
   </transport_descriptors>
   <participant profile_name="swarm_formation_participant" is_default_profile="true">

@@ -6,6 +6,8 @@
 - lock-step speed against real time: Fig. 6 (M = 4) and generated strip
   formations of M = 8 and 16 (``swarm_formation.launcher.formations``);
 - start-up time: launcher start until the world has matched every node;
+- where the CPU goes: each process's CPU time from all nodes matched to the
+  world's end (launcher.json ``run_cpu_s``) per frame, summed by node kind;
 - real time, Fig. 6: latency from frame capture (publication) to the arrival of
   the cmd_vel computed from it, median and p99, and frames left unanswered or
   skipped.
@@ -42,6 +44,27 @@ def run(config: Path, out: Path, duration: float, *extra: str) -> dict:
     return res
 
 
+def node_kind(process: str) -> str:
+    """``robot3/controller`` -> ``controller``; ``world``, ``recorder`` stay."""
+    return process.rsplit("/", 1)[-1]
+
+
+def print_cpu(cpu_s: dict | None, frames: int | None, wall_s: float) -> None:
+    """CPU ms per frame by node kind (all processes of a kind together) and in total."""
+    if not cpu_s or not frames:
+        print("  (no CPU figures: the launcher did not see both 'matched' and 'done')")
+        return
+    kinds: dict[str, list[float]] = {}
+    for proc, sec in cpu_s.items():
+        kinds.setdefault(node_kind(proc), []).append(sec)
+    total = sum(cpu_s.values())
+    parts = ", ".join(f"{k} {1e3 * sum(v) / frames:.2f}" + (f" ({len(v)} x {1e3 * sum(v) / len(v) / frames:.2f})"
+                                                            if len(v) > 1 else "")
+                      for k, v in sorted(kinds.items(), key=lambda kv: -sum(kv[1])))
+    print(f"  CPU ms per frame: {parts}; total {1e3 * total / frames:.2f} against {1e3 * wall_s / frames:.2f} "
+          f"wall ms per frame ({total / wall_s:.2f} cores busy)")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=10.0, help="sim seconds per lock-step run")
@@ -73,6 +96,7 @@ def main() -> int:
         startup_txt = "-" if startup is None else f"{startup:.2f}"
         print(f"{name:<12} {m:>3} {n_proc:>9} {s['sim_time_s']:>6.1f} {s['wall_time_s']:>7.2f} "
               f"{s['real_time_factor']:>12.2f} {startup_txt:>11}")
+        print_cpu(lj.get("run_cpu_s"), (r["world_stats"] or {}).get("frames"), s["wall_time_s"])
     if not args.skip_realtime:
         r = run(REPO / "config" / "paper_fig6.yaml", tmp / "realtime_fig6", args.realtime_duration, "--realtime")
         st = r["world_stats"]

@@ -142,6 +142,15 @@ class Child:
             pass
 
 
+def cpu_seconds(pid: int) -> float | None:
+    """User + system CPU seconds the live process ``pid`` has used so far (None once it is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime (fields 14, 15)
+
+
 def stop_all(children: list[Child]) -> None:
     """SIGINT every process group, then SIGTERM, then SIGKILL; reap them all."""
     for sig, wait_s in ((signal.SIGINT, STOP_GRACE_S[0]), (signal.SIGTERM, STOP_GRACE_S[1]), (signal.SIGKILL, 1.0)):

@@ -25,8 +25,8 @@ import yaml
 
 from swarm_formation.core.errors import ScenarioError
 from swarm_formation.core.scenario import load_scenario, vision_report
-from swarm_formation.launcher.processes import (REPO, Child, clean_stale_shm, free_domain_id, node_argv, ros_env,
-                                                 stop_all)
+from swarm_formation.launcher.processes import (REPO, Child, clean_stale_shm, cpu_seconds, free_domain_id,
+                                                 node_argv, ros_env, stop_all)
 from swarm_formation.nodes.params import export_params, robot_params
 from swarm_formation.recording import launch as recording
 
@@ -173,6 +173,9 @@ class Run:
         self.status: dict | None = None
         self.t0 = time.monotonic()
         self.startup_s: float | None = None
+        # CPU seconds of every process when all nodes matched and when the world said done:
+        # their difference is what the run itself cost, per process (launcher.json, bench_ros.py).
+        self.cpu_at: dict[str, dict[str, float | None]] = {}
 
     def on_signal(self, signum, _frame) -> None:
         name = signal.Signals(signum).name
@@ -286,7 +289,20 @@ class Run:
         self.status = st
         if st.get("matched") and self.startup_s is None:
             self.startup_s = time.monotonic() - self.t0
+            self.cpu_at["matched"] = self._cpu()
+        if st.get("done") and "done" not in self.cpu_at and "matched" in self.cpu_at:
+            self.cpu_at["done"] = self._cpu()
         self.console.set_progress(progress_text(st))
+
+    def _cpu(self) -> dict[str, float | None]:
+        return {c.name: cpu_seconds(c.pid) for c in self.children}
+
+    def run_cpu_s(self) -> dict[str, float] | None:
+        """CPU seconds each process spent between all nodes matched and the world's end (None: not both seen)."""
+        if "done" not in self.cpu_at:
+            return None
+        a, b = self.cpu_at["matched"], self.cpu_at["done"]
+        return {n: round(b[n] - a[n], 3) for n in b if a.get(n) is not None and b[n] is not None}
 
     def _fail(self, reason: str, code: int) -> int:
         self.console.end_progress()
@@ -322,6 +338,7 @@ class Run:
 
     def _write_launcher_json(self, outcome: str, code: int) -> None:
         info = {"outcome": outcome, "exit_code": code, "domain_id": self.domain, "startup_s": self.startup_s,
+                "run_cpu_s": self.run_cpu_s(),
                 "processes": {c.name: {"pid": c.pid, "exit_code": c.poll(), "log": str(c.log_path)}
                               for c in self.children}}
         (self.out / "launcher.json").write_text(json.dumps(info, indent=2) + "\n")

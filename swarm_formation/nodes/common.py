@@ -88,6 +88,16 @@ class StampMatcher:
             out.append((value, {s: self._nearest(s, key) for s in self.streams}))
         return out + self._drain()
 
+    def held(self, after_s: float) -> tuple[int, float, list[str]] | None:
+        """The oldest primary held longer than ``after_s``: (stamp ns, seconds held, streams it lacks)."""
+        if not self.pending:
+            return None
+        key, _, since = self.pending[0]
+        age = time.monotonic() - since
+        if age < after_s:
+            return None
+        return key, age, [s for s in self.streams if not self._lookup(s, key)[0]]
+
     def _nearest(self, stream: str, key: int) -> Any:
         buf = self.side[stream]
         if not buf:
@@ -112,6 +122,32 @@ class StampMatcher:
             self.pending.popleft()
             out.append((value, {s: v for s, (_, v) in found.items()}))
         return out
+
+
+def warn_when_held(node, matcher: StampMatcher, primary: str, primary_sub=None, after_s: float = 5.0) -> None:
+    """Lock-step: say, every ``after_s`` of wall time, why this node has not answered a frame.
+
+    Lock-step matching waits forever, and the world waits for the answer, so a message
+    that never arrives stops the run at that frame; this names the one missing: side
+    values of a held primary, or (``primary_sub`` given) the primary itself when its
+    subscription has matched no publisher although side messages arrive. The timer runs
+    on the steady clock: the sim clock stands still while the run waits.
+    """
+    from rclpy.clock import Clock, ClockType
+
+    def check() -> None:
+        held = matcher.held(after_s)
+        if held is not None:
+            key, age, missing = held
+            node.get_logger().warning(f"{primary} of t = {key / 1e9:.3f} s held for {age:.0f} s: no "
+                                      f"{' or '.join(missing) or 'side message'} of that stamp has arrived")
+        elif (primary_sub is not None and any(matcher.side.values()) and not matcher.pending
+              and primary_sub.get_publisher_count() == 0):
+            node.get_logger().warning(f"{primary}: no publisher matched, while "
+                                      f"{' and '.join(s for s in matcher.streams if matcher.side[s])} arrive: "
+                                      "is its node running, and does DDS discovery reach it?")
+
+    node.create_timer(after_s, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 def convert(node, topic: str, fn: Callable[[Any], Any], msg: Any) -> Any:

@@ -27,7 +27,7 @@ from swarm_formation.nodes.cdr_reader import joint_states_cdr_to_pan, odom_cdr_t
 from swarm_formation.nodes.cdr_template import PanTemplate, twist_to_cdr
 from swarm_formation.nodes.detections_cdr import cdr_to_detections
 from swarm_formation.nodes.common import (StampMatcher, convert, pub_events, publisher_qos, run_node, sub_events,
-                                         subscription_qos)
+                                         subscription_qos, warn_when_held)
 from swarm_formation.nodes.params import CONTROLLER_PARAMS, controller_config, declare
 
 
@@ -53,12 +53,14 @@ class ControllerNode(Node):
                                      subscription_qos(cfg.lockstep, depth=50), raw=True, **sub_events(cfg.lockstep))
         self.pub = self.create_publisher(Twist, "cmd_vel", publisher_qos(cfg.lockstep), **pub_events(cfg.lockstep))
         # raw=True: the messages' CDR bytes, read by detections_cdr / cdr_reader (rclpy's conversions are slow).
-        self.create_subscription(MarkerArray, "detections", self.on_detections, subscription_qos(cfg.lockstep),
-                                 raw=True, **sub_events(cfg.lockstep))
+        detections = self.create_subscription(MarkerArray, "detections", self.on_detections,
+                                              subscription_qos(cfg.lockstep), raw=True, **sub_events(cfg.lockstep))
         self.create_subscription(Odometry, "odom", self.on_odom, subscription_qos(cfg.lockstep, depth=50),
                                  raw=True, **sub_events(cfg.lockstep))
         if cfg.odom_timeout_s > 0:
             self.create_timer(cfg.odom_timeout_s / 2.0, self.on_timer)
+        if cfg.lockstep:
+            warn_when_held(self, self.matcher, "detections", detections)
         self.get_logger().info(f"robot {cfg.robot_id} {cfg.role}, neighbours {list(cfg.neighbours)}, "
                                f"{cfg.kinematics}")
 

@@ -26,7 +26,7 @@ from swarm_formation.nodes import conversions as cv
 from swarm_formation.nodes.cdr_reader import joint_states_cdr_to_pan
 from swarm_formation.nodes.detections_cdr import detections_to_cdr
 from swarm_formation.nodes.common import (StampMatcher, convert, pub_events, publisher_qos, run_node, sub_events,
-                                         subscription_qos)
+                                         subscription_qos, warn_when_held)
 from swarm_formation.nodes.image_cdr import cdr_to_image
 from swarm_formation.nodes.params import ESTIMATOR_PARAMS, EstimatorConfig, declare, estimator_config
 
@@ -57,8 +57,8 @@ class DepthEstimatorNode(Node):
                                          **pub_events(cfg.lockstep))
         # raw=True: the frame's CDR bytes, read as a zero-copy numpy view (image_cdr) instead of
         # rclpy's 0.3 ms copy into a message object.
-        self.create_subscription(Image, "camera/image_raw", self.on_image, subscription_qos(cfg.lockstep, depth=2),
-                                 raw=True, **sub_events(cfg.lockstep))
+        image = self.create_subscription(Image, "camera/image_raw", self.on_image,
+                                         subscription_qos(cfg.lockstep, depth=2), raw=True, **sub_events(cfg.lockstep))
         if cfg.use_camera_info:
             self.create_subscription(CameraInfo, "camera/camera_info", self.on_camera_info,
                                      subscription_qos(cfg.lockstep, depth=2), **sub_events(cfg.lockstep))
@@ -67,6 +67,8 @@ class DepthEstimatorNode(Node):
                                      subscription_qos(cfg.lockstep, depth=50), raw=True, **sub_events(cfg.lockstep))
             if not cfg.lockstep:
                 self.create_timer(0.1, lambda: self._answer(self.matcher.expire()))
+            else:
+                warn_when_held(self, self.matcher, "camera/image_raw", image)
         self.get_logger().info(f"robot {cfg.robot_id}: camera {cfg.camera.width_px}x{cfg.camera.height_px}, "
                                f"pan {cfg.camera.pan}, {len(cfg.robots)} known markers")
 

@@ -17,6 +17,8 @@
     <transport_descriptor>
       <transport_id>udp</transport_id>
       <type>UDPv4</type>
+      <!-- See config/fastdds_profile.xml: discovery reaches participants 0..99 of the domain. -->
+      <maxInitialPeersRange>100</maxInitialPeersRange>
     </transport_descriptor>
   </transport_descriptors>
   <participant profile_name="swarm_formation_recorder" is_default_profile="true">

@@ -1,0 +1,35 @@
+"""The Fast DDS profiles let discovery reach every participant of the largest valid run.
+
+Localhost discovery is unicast to the discovery ports of participant ids 0..N-1
+(``maxInitialPeersRange``); rmw_fastrtps's own N is 32, short of an M = 16 run's
+35 participants (test/ros/test_discovery.py shows both sides with real processes).
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+from swarm_formation.core.scenario import MIN_HUE_SEPARATION_DEG
+
+REPO = Path(__file__).resolve().parents[1]
+PROFILES = [REPO / "config" / "fastdds_profile.xml", REPO / "swarm_formation" / "recording" / "fastdds_recorder.xml"]
+NS = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
+
+
+@pytest.mark.parametrize("profile", PROFILES, ids=lambda p: p.name)
+def test_discovery_reaches_every_participant_of_the_largest_swarm(profile: Path) -> None:
+    root = ET.parse(profile).getroot()
+    udp = [t for t in root.iter(f"{NS}transport_descriptor") if t.findtext(f"{NS}type") == "UDPv4"]
+    assert len(udp) == 1, "one UDPv4 transport, the one that expands the localhost initial peer"
+    peers = int(udp[0].findtext(f"{NS}maxInitialPeersRange", "32"))
+    # In use: listed among the participant's user transports (rmw_fastrtps appends its own
+    # UDPv4 transport after them; the first UDPv4 transport expands the initial peers).
+    used = [e.text for e in root.iter(f"{NS}userTransports") for e in e.iter(f"{NS}transport_id")]
+    assert udp[0].findtext(f"{NS}transport_id") in used
+    max_robots = math.floor(360.0 / MIN_HUE_SEPARATION_DEG)  # colour identities bound the swarm size
+    participants = 2 * max_robots + 3  # two nodes per robot, world, recorder, launcher
+    assert participants <= peers < 120, (participants, peers)  # a domain's ports leave room for 120 ids
