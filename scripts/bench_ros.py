@@ -10,7 +10,8 @@
   world's end (launcher.json ``run_cpu_s``) per frame, summed by node kind;
 - real time, Fig. 6: latency from frame capture (publication) to the arrival of
   the cmd_vel computed from it, median and p99, and frames left unanswered or
-  skipped.
+  skipped; before it, for as long, how late this host wakes an idle sleeping
+  process (scripts/bench_jitter.py): a tail the host itself has.
 
 Each run goes through scripts/run_swarm.py with its own free ROS domain id; the
 numbers come from the run's summary.json, world_stats.json and launcher.json.
@@ -29,6 +30,9 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from swarm_formation.launcher.formations import write_strip_formation  # noqa: E402
+
+sys.path.insert(0, str(REPO / "scripts"))
+from bench_jitter import describe, wake_delays_ms  # noqa: E402
 
 
 def run(config: Path, out: Path, duration: float, *extra: str) -> dict:
@@ -98,6 +102,8 @@ def main() -> int:
               f"{s['real_time_factor']:>12.2f} {startup_txt:>11}")
         print_cpu(lj.get("run_cpu_s"), (r["world_stats"] or {}).get("frames"), s["wall_time_s"])
     if not args.skip_realtime:
+        print(f"host, idle, {args.realtime_duration:g} s: "
+              f"{describe(wake_delays_ms(args.realtime_duration), args.realtime_duration)}")
         r = run(REPO / "config" / "paper_fig6.yaml", tmp / "realtime_fig6", args.realtime_duration, "--realtime")
         st = r["world_stats"]
         if st is None:

@@ -1,4 +1,4 @@
-"""The launcher removes only the Fast DDS shared-memory files that no live process holds."""
+"""Launcher process helpers: only unheld Fast DDS shared-memory files are removed; CPU time per process."""
 
 from __future__ import annotations
 
@@ -24,3 +24,19 @@ def test_only_unheld_fast_dds_files_are_removed(tmp_path) -> None:
     assert not any(p.exists() for p in stale)
     assert opened.exists() and mapped.exists() and other.exists()
     assert clean_stale_shm(tmp_path / "missing") == 0
+
+
+def test_cpu_seconds_of_a_live_process_grow_and_a_gone_one_is_none() -> None:
+    import os
+    import subprocess
+    import sys
+
+    from swarm_formation.launcher.processes import cpu_seconds
+
+    before = cpu_seconds(os.getpid())
+    sum(i * i for i in range(3_000_000))  # some CPU of our own
+    after = cpu_seconds(os.getpid())
+    assert before is not None and after is not None and after > before
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    assert cpu_seconds(child.pid) is None

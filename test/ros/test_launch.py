@@ -70,6 +70,9 @@ def test_lockstep_reaches_goal_with_constraints_kept(tmp_path, domain_id):
     assert code == 0, run.output
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["reached_goal"] and summary["collisions"] == 0
+    # The run's CPU time per process (bench_ros.py's figures): every process, and the world worked.
+    cpu = json.loads((tmp_path / "out" / "launcher.json").read_text())["run_cpu_s"]
+    assert cpu is not None and len(cpu) == 10 and min(cpu.values()) >= 0.0 and cpu["world"] > 0.0, cpu
     assert len(listener.samples) > 10, "no /sim/ground_truth received"
     times = np.array([t for t, _ in listener.samples])
     poses = np.stack([p for _, p in listener.samples])
