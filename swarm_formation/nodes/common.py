@@ -18,12 +18,24 @@ def lockstep_qos(depth: int = 10) -> QoSProfile:
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def publisher_qos(lockstep: bool, depth: int = 10) -> QoSProfile:
-    """Publishers: reliable (matches reliable and best-effort subscribers)."""
+# Lock-step writers keep this many samples. The world waits for the robots, not for the
+# recorder, and a reliable KEEP_LAST writer drops its oldest sample when the history is
+# full, acknowledged or not: the recorder may fall this many frames behind and lose nothing.
+LOCKSTEP_HISTORY = 100
+# The recorder says on this topic (transient local) that it has matched every publisher
+# of the run's topics; a lock-step world told to wait for it does not send frame 0 before.
+RECORDER_MATCHED_TOPIC = "/sim/recorder_matched"
+
+
+def publisher_qos(lockstep: bool, depth: int | None = None) -> QoSProfile:
+    """Publishers: reliable (matches reliable and best-effort subscribers).
+
+    ``depth`` defaults to :data:`LOCKSTEP_HISTORY` in lock-step and 10 in real time.
+    """
     if lockstep:
-        return lockstep_qos(depth)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+        return lockstep_qos(LOCKSTEP_HISTORY if depth is None else depth)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10 if depth is None else depth,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 def subscription_qos(lockstep: bool, depth: int = 10) -> QoSProfile:

@@ -54,7 +54,8 @@ from swarm_formation.core.metrics import GoalMonitor, TrajectoryLog, goal_errors
 from swarm_formation.core.scenario import Scenario, load_scenario
 from swarm_formation.core.world import World
 from swarm_formation.nodes import conversions as cv
-from swarm_formation.nodes.common import convert, lockstep_qos, pub_events, publisher_qos, sub_events, subscription_qos
+from swarm_formation.nodes.common import (RECORDER_MATCHED_TOPIC, convert, lockstep_qos, pub_events, publisher_qos,
+                                         sub_events, subscription_qos)
 from swarm_formation.nodes.cdr_reader import joint_states_cdr_to_pan, twist_cdr_to_cmd
 from swarm_formation.nodes.cdr_template import CdrTemplate, OdomTemplate, PanTemplate, PoseArrayTemplate
 from swarm_formation.nodes.detections_cdr import detections_to_cdr
@@ -76,6 +77,7 @@ WORLD_PARAMS = {
     "startup_timeout_s": 0.0,  # > 0: give up waiting for the nodes after this long (exit 1)
     "camera_sync": "staggered",  # real time: 'staggered' (robot n captures n/M of a period late) | 'synchronous'
     "frame_timeout_s": 60.0,  # lock-step, > 0: give up when a frame is not answered after this long (exit 3)
+    "wait_for_recorder": False,  # lock-step: frame 0 waits for the recorder's RECORDER_MATCHED_TOPIC message
 }
 WAIT_LOG_PERIOD_S = 5.0
 EXIT_STALLED = 3  # lock-step: a frame went unanswered for frame_timeout_s (the launcher names it)
@@ -148,9 +150,8 @@ class WorldNode(Node):
         for rid in ids:
             ns = f"/robot{rid}"
             p = {"odom": self.create_publisher(Odometry, f"{ns}/odom", pq, **pe),
-                 "info": self.create_publisher(CameraInfo, f"{ns}/camera/camera_info", publisher_qos(self.lockstep, 2),
-                                               **pe)}
-            if self.camera:
+                 "info": self.create_publisher(CameraInfo, f"{ns}/camera/camera_info", pq, **pe)}
+            if self.camera:  # 755 KB a frame: two kept (a recorder of images may lose frames if it lags more)
                 p["image"] = self.create_publisher(Image, f"{ns}/camera/image_raw", publisher_qos(self.lockstep, 2), **pe)
             else:
                 p["dets"] = self.create_publisher(MarkerArray, f"{ns}/detections", pq, **pe)
@@ -166,6 +167,13 @@ class WorldNode(Node):
                 self.create_subscription(JointState, f"{ns}/camera/pan_command",
                                          lambda data, rid=rid: self.on_pan(rid, data),
                                          subscription_qos(self.lockstep, depth=50), raw=True, **se)
+
+        # The recorder matches the world's writers (and the robots') in its own time; a writer's
+        # history covers a late match for LOCKSTEP_HISTORY frames only, so with a recorder the
+        # lock-step run starts once it has matched them all.
+        self.recorder_matched = not (self.lockstep and bool(v["wait_for_recorder"]))
+        if not self.recorder_matched:
+            self.create_subscription(String, RECORDER_MATCHED_TOPIC, self.on_recorder_matched, lockstep_qos(1), **se)
 
         self.executor_ = LeanExecutor(self)
         self.marker_heights = {r.id: r.marker_height_m for r in sc.robots}  # ideal detections' markers
@@ -213,6 +221,11 @@ class WorldNode(Node):
         item = q[-1]
         q.clear()
         return item
+
+    def on_recorder_matched(self, msg: String) -> None:
+        if not self.recorder_matched:
+            self.get_logger().info(f"recorder matched: {msg.data}")
+        self.recorder_matched = True
 
     def on_cmd(self, rid: int, data: bytes) -> None:
         cmd = convert(self, f"/robot{rid}/cmd_vel", twist_cdr_to_cmd, data)
@@ -270,6 +283,8 @@ class WorldNode(Node):
                 out.append(f"robot{rid} (joint_states)")
             if self.tracking and self.count_publishers(f"{ns}/camera/pan_command") < 1:
                 out.append(f"robot{rid}/controller (camera/pan_command)")
+        if not self.recorder_matched:
+            out.append(f"recorder ({RECORDER_MATCHED_TOPIC})")
         return out
 
     def _writer_ready(self, pub, topic: str, ns: str, own_readers: int) -> bool:

@@ -27,6 +27,11 @@
   period, and ``scripts/recover_bag.py`` makes the rest readable.
 - Prints ``recorder: ready`` (and touches ``--ready-file``) once its
   subscriptions exist, and one summary line when it has closed the bag.
+- ``--report-matched`` (lock-step runs): once its subscription of every topic the
+  scenario's nodes publish has matched a publisher, it says so on
+  ``/sim/recorder_matched`` (transient local); the world then starts. A writer's
+  history covers a late match for a bounded number of frames only, so without
+  this the first frames of the last nodes to start could miss the bag.
   Exit 0 after a clean close, 1 on an error.
 """
 
@@ -48,7 +53,7 @@ from swarm_formation.recording.bagio import (FLUSH_PERIOD_S, LOG_TIME_KEY, SCENA
 from swarm_formation.recording.errors import RecordingError
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
-ALWAYS_EXCLUDED = ("/parameter_events",)
+ALWAYS_EXCLUDED = ("/parameter_events", "/sim/recorder_matched")
 DISCOVERY_PERIOD_S = 0.5
 DRAIN_S = 0.5  # after SIGINT/SIGTERM: keep taking queued messages this long (wall s), or until idle
 IDLE_S = 0.1
@@ -73,6 +78,21 @@ def contract_topics(sc, record_images: bool) -> dict[str, str]:
         topics[f"{ns}/camera/pan_command"] = "sensor_msgs/msg/JointState"  # pan set-point (controller)
         if record_images:
             topics[f"{ns}/camera/image_raw"] = "sensor_msgs/msg/Image"
+    return topics
+
+
+def published_topics(sc, record_images: bool) -> list[str]:
+    """The contract topics that some node of the scenario's run publishes (the recorder waits to match them)."""
+    topics = ["/clock", "/sim/ground_truth"]
+    for rid in sc.robot_ids:
+        ns = f"/robot{rid}"
+        topics += [f"{ns}/odom", f"{ns}/detections", f"{ns}/cmd_vel", f"{ns}/camera/camera_info"]
+        if sc.camera.pan != "fixed":
+            topics.append(f"{ns}/joint_states")
+        if sc.camera.pan == "tracking":
+            topics.append(f"{ns}/camera/pan_command")
+        if record_images and sc.sensing.mode == "camera":
+            topics.append(f"{ns}/camera/image_raw")
     return topics
 
 
@@ -192,6 +212,10 @@ class Recorder:
         self.first_wall_ns = self.first_wall_ns or now_wall
         self.last_wall_ns = now_wall
 
+    def unmatched(self, topics: list[str]) -> list[str]:
+        """Those of ``topics`` (subscribed, not excluded) whose subscription has matched no publisher yet."""
+        return [t for t in topics if t in self.subs and self.subs[t][1].get_publisher_count() < 1]
+
     def close(self, summary_file: str | None = None) -> None:
         """Close the bag (summary, index, metadata.yaml), with the run's summary.json if there is one."""
         if summary_file and os.path.isfile(summary_file):
@@ -204,6 +228,17 @@ class Recorder:
         if self.time_mode != "auto":
             self.writer.set_custom_data(LOG_TIME_KEY, self.time_mode)
         self.writer.close()
+
+
+def report_matched(node, n_topics: int) -> None:
+    """Tell a waiting lock-step world (transient local: it may subscribe later) that the recorder has matched."""
+    from std_msgs.msg import String
+
+    from swarm_formation.nodes.common import RECORDER_MATCHED_TOPIC, lockstep_qos
+
+    pub = node.create_publisher(String, RECORDER_MATCHED_TOPIC, lockstep_qos(1))
+    pub.publish(String(data=f"the publishers of {n_topics} topics"))
+    print(f"recorder: matched the publishers of {n_topics} topics", flush=True)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -221,6 +256,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="subscribe the scenario's topics (but /clock, /sim/status) transient local from the start: "
                         "the lock-step nodes publish so, and a late match then still delivers their history")
     p.add_argument("--summary-file", help="the run's summary.json: stored as /sim/summary when the bag is closed")
+    p.add_argument("--report-matched", action="store_true",
+                   help="with --scenario: say on /sim/recorder_matched when every topic the run publishes is matched "
+                        "(a lock-step world waits for it)")
     return p
 
 
@@ -273,11 +311,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.ready_file:
             Path(args.ready_file).touch()
         print(f"recorder: ready, recording into {args.bag}", flush=True)
+        to_match = published_topics(sc, args.record_images) if (sc and args.report_matched) else []
         deadline = None
         executor = LeanExecutor(node)
         while True:
             executor.spin_once(0.02)
             writer.maybe_flush()
+            if to_match:
+                to_match = rec.unmatched(to_match)
+                if not to_match:
+                    report_matched(node, len(published_topics(sc, args.record_images)))
             if stop["signal"] is not None:
                 now = time.monotonic()
                 deadline = deadline or now + DRAIN_S

@@ -277,3 +277,44 @@ def test_stopping_the_launcher_mid_run_leaves_a_complete_bag(tmp_path, sig):
     print(f"{sig.name}: world stopped at {stopped_at:.2f} s, bag ground truth to {run.times[-1]:.2f} s")
     assert run.times[-1] >= stopped_at - MAX_LOSS_S
     assert np.all(np.diff(run.times) > 0) and run.times[0] == 0.0
+
+
+@pytest.mark.parametrize("sensing,pan", [("camera", "tracking"), ("camera", "fixed"), ("ideal", "stabilized")])
+def test_lockstep_bag_holds_every_frame_of_every_topic_from_frame_0(tmp_path, sensing, pan):
+    """The world waits for the recorder's match (``--report-matched``): nothing of the first frames is missed.
+
+    Also checks ``recorder.published_topics`` against what the nodes publish in each
+    pan and sensing mode: a topic listed that no node publishes would hold the run at
+    frame 0 for ever, one left out could lose its first frames.
+    """
+    import yaml
+
+    from swarm_formation.recording.recorder import published_topics
+
+    d = yaml.safe_load(short_scenario(tmp_path, 1.0).read_text())
+    d["sensing"] = {"mode": sensing}
+    d["camera"]["pan"] = pan
+    path = tmp_path / "modes.yaml"
+    path.write_text(yaml.safe_dump(d))
+    out = tmp_path / "out"
+    proc = launch(tmp_path, "--config", str(path), "--out", str(out), "--no-analysis")
+    try:
+        code = proc.wait(timeout=120)  # a listed topic without a publisher would wait at frame 0 for ever
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(timeout=30)
+        raise AssertionError("the run did not end: " + (tmp_path / "launcher.log").read_text()[-3000:]) from None
+    log = (tmp_path / "launcher.log").read_text()
+    assert code in (0, 1), log
+    assert "node died" not in log and "recorder matched" in log, log
+    counts = defaultdict(int)
+    for m in iter_messages(out / "bag"):
+        counts[m.topic] += 1
+    frames = counts["/sim/ground_truth"]
+    assert frames == 26, counts  # 1 s at 25 fps, frames 0..25
+    expected = set(published_topics(load_scenario(path), record_images=False))
+    if sensing == "ideal":  # the camera_info publishers exist (they are matched) but send nothing
+        expected -= {t for t in expected if t.endswith("/camera/camera_info")}
+    recorded = {t for t in counts if t.startswith("/robot") or t in ("/clock", "/sim/ground_truth")}
+    assert recorded == expected, (sorted(recorded ^ expected))
+    assert {t: counts[t] for t in expected if counts[t] != frames} == {}
