@@ -225,8 +225,8 @@ class Run:
             "scenario": str(Path(sc.path).resolve()), "lockstep": self.lockstep, "out_dir": str(out.resolve()),
             "duration_s": float(sc.timing.duration_s), "seed": int(sc.seed),
             "frame_timeout_s": float(self.args.frame_timeout),
-            # Lock-step with a recorder: frame 0 waits until it has matched every publisher.
-            "wait_for_recorder": self.lockstep and not getattr(self.args, "no_record", False)}}}
+            # With a recorder, frame 0 waits until it has matched every publisher.
+            "wait_for_recorder": not getattr(self.args, "no_record", False)}}}
         (out / "params" / "world.yaml").write_text(yaml.safe_dump(world_params), encoding="utf-8")
         recorder = recording.start_recorder(self, env)  # subscribed before the world publishes anything
         self.spawn("world", "world", ["-r", "__node:=world", "--params-file", str(out / "params" / "world.yaml")],

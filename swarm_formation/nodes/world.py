@@ -77,7 +77,7 @@ WORLD_PARAMS = {
     "startup_timeout_s": 0.0,  # > 0: give up waiting for the nodes after this long (exit 1)
     "camera_sync": "staggered",  # real time: 'staggered' (robot n captures n/M of a period late) | 'synchronous'
     "frame_timeout_s": 60.0,  # lock-step, > 0: give up when a frame is not answered after this long (exit 3)
-    "wait_for_recorder": False,  # lock-step: frame 0 waits for the recorder's RECORDER_MATCHED_TOPIC message
+    "wait_for_recorder": False,  # frame 0 waits for the recorder's RECORDER_MATCHED_TOPIC message
 }
 WAIT_LOG_PERIOD_S = 5.0
 EXIT_STALLED = 3  # lock-step: a frame went unanswered for frame_timeout_s (the launcher names it)
@@ -168,10 +168,10 @@ class WorldNode(Node):
                                          lambda data, rid=rid: self.on_pan(rid, data),
                                          subscription_qos(self.lockstep, depth=50), raw=True, **se)
 
-        # The recorder matches the world's writers (and the robots') in its own time; a writer's
-        # history covers a late match for LOCKSTEP_HISTORY frames only, so with a recorder the
-        # lock-step run starts once it has matched them all.
-        self.recorder_matched = not (self.lockstep and bool(v["wait_for_recorder"]))
+        # The recorder matches the world's writers (and the robots') in its own time. A late
+        # match recovers LOCKSTEP_HISTORY frames in lock-step and nothing in real time (volatile),
+        # so with a recorder the run starts once it has matched them all.
+        self.recorder_matched = not bool(v["wait_for_recorder"])
         if not self.recorder_matched:
             self.create_subscription(String, RECORDER_MATCHED_TOPIC, self.on_recorder_matched, lockstep_qos(1), **se)
 

@@ -74,8 +74,9 @@ def start_recorder(run, env: dict[str, str]):
             str(scenario), "--time", "sim", "--ready-file", str(ready), "--summary-file", str(out / "summary.json")]
     if getattr(run.args, "record_images", False):
         argv.append("--record-images")
-    if run.lockstep:  # the lock-step nodes publish transient local; the world waits for the recorder's match
-        argv += ["--transient-local", "--report-matched"]
+    argv.append("--report-matched")  # the world waits for the recorder's match before frame 0
+    if run.lockstep:  # the lock-step nodes publish transient local
+        argv.append("--transient-local")
     if RECORDER_PROFILE.exists():  # (a non-editable install without package data runs with the run's profile)
         env = dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(RECORDER_PROFILE))
     child = Child("recorder", argv, env, out / "logs" / "recorder.log", run.console.line)

@@ -27,11 +27,12 @@
   period, and ``scripts/recover_bag.py`` makes the rest readable.
 - Prints ``recorder: ready`` (and touches ``--ready-file``) once its
   subscriptions exist, and one summary line when it has closed the bag.
-- ``--report-matched`` (lock-step runs): once its subscription of every topic the
-  scenario's nodes publish has matched a publisher, it says so on
-  ``/sim/recorder_matched`` (transient local); the world then starts. A writer's
-  history covers a late match for a bounded number of frames only, so without
-  this the first frames of the last nodes to start could miss the bag.
+- ``--report-matched`` (the launcher passes it): once its subscription of every
+  topic the scenario's nodes publish has matched a publisher, it says so on
+  ``/sim/recorder_matched`` (transient local); the world then starts. A late match
+  recovers a writer's history only (a bounded number of frames in lock-step,
+  nothing from a volatile writer in real time), so without this the first
+  frames of the last nodes to start could miss the bag.
   Exit 0 after a clean close, 1 on an error.
 """
 
@@ -258,7 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--summary-file", help="the run's summary.json: stored as /sim/summary when the bag is closed")
     p.add_argument("--report-matched", action="store_true",
                    help="with --scenario: say on /sim/recorder_matched when every topic the run publishes is matched "
-                        "(a lock-step world waits for it)")
+                        "(the world waits for it)")
     return p
 
 
