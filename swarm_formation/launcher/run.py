@@ -228,7 +228,7 @@ class Run:
             # With a recorder, frame 0 waits until it has matched every publisher.
             "wait_for_recorder": not getattr(self.args, "no_record", False)}}}
         (out / "params" / "world.yaml").write_text(yaml.safe_dump(world_params), encoding="utf-8")
-        recorder = recording.start_recorder(self, env)  # subscribed before the world publishes anything
+        recorder = recording.start_recorder(self, env)  # the world waits for its match before frame 0
         self.spawn("world", "world", ["-r", "__node:=world", "--params-file", str(out / "params" / "world.yaml")],
                    env)
         camera = sc.sensing.mode == "camera"

@@ -5,9 +5,10 @@
 - :func:`add_arguments` on its parser: ``--no-record``, ``--record-images``, ``--no-analysis``;
 - :func:`start_recorder` before it spawns the world: starts the recorder process
   (``python -m swarm_formation.recording.recorder``, in the run's ROS
-  environment), waits until its subscriptions exist, and returns it as a
-  launcher ``Child`` (or None with ``--no-record``), which the launcher watches
-  and stops like any node;
+  environment) and returns it as a launcher ``Child`` (or None with
+  ``--no-record``), which the launcher watches and stops like any node. The
+  world waits for the recorder's report that it has matched every publisher
+  before frame 0, so the launcher does not wait for it here;
 - :func:`finish` after the run: the recorder has closed the bag when the
   launcher stopped it (SIGINT); a bag a killed recorder left is recovered; then
   ``scripts/analyze_bag.py``'s analysis writes ``DIR/analysis/`` unless
@@ -29,7 +30,6 @@ import yaml
 
 from swarm_formation.recording.bagio import scenario_yaml
 
-READY_TIMEOUT_S = 30.0
 RECORDER_PROFILE = Path(__file__).with_name("fastdds_recorder.xml")  # announces itself often: see the file
 
 
@@ -79,10 +79,9 @@ def start_recorder(run, env: dict[str, str]):
         argv.append("--transient-local")
     if RECORDER_PROFILE.exists():  # (a non-editable install without package data runs with the run's profile)
         env = dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(RECORDER_PROFILE))
+    # Not waited for: the world does not send frame 0 before the recorder has matched every
+    # publisher (--report-matched), so the nodes start alongside it.
     child = Child("recorder", argv, env, out / "logs" / "recorder.log", run.console.line)
-    deadline = time.monotonic() + READY_TIMEOUT_S
-    while not ready.exists() and child.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)
     run.recording_bag = bag
     return child
 
