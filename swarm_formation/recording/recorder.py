@@ -54,7 +54,7 @@ from swarm_formation.recording.bagio import (FLUSH_PERIOD_S, LOG_TIME_KEY, SCENA
 from swarm_formation.recording.errors import RecordingError
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
-ALWAYS_EXCLUDED = ("/parameter_events", "/sim/recorder_matched")
+ALWAYS_EXCLUDED = ("/parameter_events", "/sim/recorder_matched")  # the latter: nodes/common.py RECORDER_MATCHED_TOPIC
 DISCOVERY_PERIOD_S = 0.5
 DRAIN_S = 0.5  # after SIGINT/SIGTERM: keep taking queued messages this long (wall s), or until idle
 IDLE_S = 0.1
