@@ -1,11 +1,14 @@
 #!/usr/bin/env python3
 """Benchmark of the ROS system, every node its own process (prints; never fails).
 
-    python scripts/bench_ros.py [--duration 10] [--sizes 4,8,16] [--realtime-duration 10] [--skip-realtime]
+    python scripts/bench_ros.py [--duration 10] [--sizes 4,8,16] [--repeat 1] [--realtime-duration 10]
+        [--skip-realtime]
 
 - lock-step speed against real time: Fig. 6 (M = 4) and generated strip
   formations of M = 8 and 16 (``swarm_formation.launcher.formations``);
 - start-up time: launcher start until the world has matched every node;
+- ``--repeat N``: every lock-step run N times, and the medians (this machine's
+  speed moves by a tenth between identical runs);
 - where the CPU goes: each process's CPU time from all nodes matched to the
   world's end (launcher.json ``run_cpu_s``) per frame, summed by node kind;
 - real time, Fig. 6: latency from frame capture (publication) to the arrival of
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -53,11 +57,11 @@ def node_kind(process: str) -> str:
     return process.rsplit("/", 1)[-1]
 
 
-def print_cpu(cpu_s: dict | None, frames: int | None, wall_s: float) -> None:
-    """CPU ms per frame by node kind (all processes of a kind together) and in total."""
+def print_cpu(cpu_s: dict | None, frames: int | None, wall_s: float) -> float | None:
+    """Print CPU ms per frame by node kind (all processes of a kind together) and in total; return the total."""
     if not cpu_s or not frames:
         print("  (no CPU figures: the launcher did not see both 'matched' and 'done')")
-        return
+        return None
     kinds: dict[str, list[float]] = {}
     for proc, sec in cpu_s.items():
         kinds.setdefault(node_kind(proc), []).append(sec)
@@ -67,15 +71,20 @@ def print_cpu(cpu_s: dict | None, frames: int | None, wall_s: float) -> None:
                       for k, v in sorted(kinds.items(), key=lambda kv: -sum(kv[1])))
     print(f"  CPU ms per frame: {parts}; total {1e3 * total / frames:.2f} against {1e3 * wall_s / frames:.2f} "
           f"wall ms per frame ({total / wall_s:.2f} cores busy)")
+    return 1e3 * total / frames
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=10.0, help="sim seconds per lock-step run")
     ap.add_argument("--sizes", default="4,8,16", help="formation sizes (4 = Fig. 6)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs of each lock-step size (medians printed)")
     ap.add_argument("--realtime-duration", type=float, default=10.0)
     ap.add_argument("--skip-realtime", action="store_true")
     args = ap.parse_args()
+    if args.repeat < 1:
+        print("error: --repeat must be >= 1", file=sys.stderr)
+        return 2
     tmp = Path(tempfile.mkdtemp(prefix="bench_ros_"))
     print(f"outputs in {tmp}")
     print(f"{'scenario':<12} {'M':>3} {'processes':>9} {'sim s':>6} {'wall s':>7} {'x real time':>12} "
@@ -86,21 +95,29 @@ def main() -> int:
         else:
             config = write_strip_formation(REPO / "config" / "paper_fig5.yaml", m, tmp / f"strip_m{m}.yaml")
             name = f"strip_m{m}"
-        r = run(config, tmp / f"lockstep_{name}", args.duration)
-        s, lj = r["summary"], r["launcher"] or {}
-        if s is None:
-            print(f"{name:<12} {m:>3} run failed (exit {r['exit']})")
-            continue
-        n_proc = len(lj.get("processes", {}))
-        # The launcher's own measure (from its start); on very short runs it can miss the world's
-        # "matched" status, and then the world's measure (from the world node's start) stands in.
-        startup = lj.get("startup_s")
-        if startup is None and r["world_stats"]:
-            startup = r["world_stats"].get("startup_s")
-        startup_txt = "-" if startup is None else f"{startup:.2f}"
-        print(f"{name:<12} {m:>3} {n_proc:>9} {s['sim_time_s']:>6.1f} {s['wall_time_s']:>7.2f} "
-              f"{s['real_time_factor']:>12.2f} {startup_txt:>11}")
-        print_cpu(lj.get("run_cpu_s"), (r["world_stats"] or {}).get("frames"), s["wall_time_s"])
+        speeds, cpus = [], []
+        for k in range(args.repeat):
+            r = run(config, tmp / f"lockstep_{name}_{k}", args.duration)
+            s, lj = r["summary"], r["launcher"] or {}
+            if s is None:
+                print(f"{name:<12} {m:>3} run failed (exit {r['exit']})")
+                continue
+            n_proc = len(lj.get("processes", {}))
+            # The launcher's own measure (from its start); on very short runs it can miss the world's
+            # "matched" status, and then the world's measure (from the world node's start) stands in.
+            startup = lj.get("startup_s")
+            if startup is None and r["world_stats"]:
+                startup = r["world_stats"].get("startup_s")
+            startup_txt = "-" if startup is None else f"{startup:.2f}"
+            print(f"{name:<12} {m:>3} {n_proc:>9} {s['sim_time_s']:>6.1f} {s['wall_time_s']:>7.2f} "
+                  f"{s['real_time_factor']:>12.2f} {startup_txt:>11}")
+            cpu = print_cpu(lj.get("run_cpu_s"), (r["world_stats"] or {}).get("frames"), s["wall_time_s"])
+            speeds.append(s["real_time_factor"])
+            cpus += [cpu] if cpu is not None else []
+        if args.repeat > 1 and speeds:
+            print(f"  median of {len(speeds)}: {statistics.median(speeds):.2f} x real time (spread "
+                  f"{min(speeds):.2f}-{max(speeds):.2f})" + (f", {statistics.median(cpus):.2f} CPU ms per frame"
+                                                            if cpus else ""))
     if not args.skip_realtime:
         print(f"host, idle, {args.realtime_duration:g} s: "
               f"{describe(wake_delays_ms(args.realtime_duration), args.realtime_duration)}")
