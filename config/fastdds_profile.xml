@@ -12,6 +12,12 @@
       <transport_id>shm_16mb</transport_id>
       <type>SHM</type>
       <segment_size>16777216</segment_size>
+      <!-- A process that opens another's port checks that its listeners respond; after this long
+           it declares the port dead, removes it and makes a new one, and the live owner is left
+           listening to the removed one (deaf; the next to open the port logs "Failed init_port ...
+           open_and_lock_file failed"). The default, 1 s, is too short on a machine busy starting
+           35 processes: docs/ROS.md, "Shared-memory ports declared dead". -->
+      <healthy_check_timeout_ms>10000</healthy_check_timeout_ms>
     </transport_descriptor>
     <transport_descriptor>
       <transport_id>udp</transport_id>

@@ -1,4 +1,5 @@
-"""The Fast DDS profiles let discovery reach every participant of the largest valid run.
+"""The Fast DDS profiles: discovery reaches every participant of the largest valid run, and a slow
+shared-memory listener is not taken for a dead one.
 
 Localhost discovery is unicast to the discovery ports of participant ids 0..N-1
 (``maxInitialPeersRange``); rmw_fastrtps's own N is 32, short of an M = 16 run's
@@ -33,3 +34,13 @@ def test_discovery_reaches_every_participant_of_the_largest_swarm(profile: Path)
     max_robots = math.floor(360.0 / MIN_HUE_SEPARATION_DEG)  # colour identities bound the swarm size
     participants = 2 * max_robots + 3  # two nodes per robot, world, recorder, launcher
     assert participants <= peers < 120, (participants, peers)  # a domain's ports leave room for 120 ids
+
+
+@pytest.mark.parametrize("profile", PROFILES, ids=lambda p: p.name)
+def test_a_slow_shared_memory_listener_is_not_declared_dead(profile: Path) -> None:
+    """The SHM transport's health check waits 10 s, not Fast DDS's 1 s (docs/ROS.md: a port declared dead
+    while its owner lives leaves the owner deaf; seen on this 2-core machine while 35 processes started)."""
+    root = ET.parse(profile).getroot()
+    shm = [t for t in root.iter(f"{NS}transport_descriptor") if t.findtext(f"{NS}type") == "SHM"]
+    assert len(shm) == 1
+    assert int(shm[0].findtext(f"{NS}healthy_check_timeout_ms", "1000")) >= 10000

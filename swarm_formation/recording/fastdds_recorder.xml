@@ -13,6 +13,8 @@
       <transport_id>shm_16mb</transport_id>
       <type>SHM</type>
       <segment_size>16777216</segment_size>
+      <!-- As config/fastdds_profile.xml: a slow listener is not a dead port. -->
+      <healthy_check_timeout_ms>10000</healthy_check_timeout_ms>
     </transport_descriptor>
     <transport_descriptor>
       <transport_id>udp</transport_id>
