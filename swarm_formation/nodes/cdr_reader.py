@@ -1,4 +1,5 @@
-"""Reading serialized messages directly: the sensor messages a robot's nodes take every frame.
+"""CDR read and written directly: the primitives (:class:`CdrReader`, :class:`CdrWriter`), and
+readers of the sensor messages a robot's nodes take every frame.
 
 rclpy turns every received message into Python objects field by field; for the
 messages a controller and an estimator take every frame (odometry, joint states,
@@ -16,7 +17,7 @@ import struct
 
 import numpy as np
 
-from swarm_formation.nodes.conversions import CAMERA_PAN_JOINT, NS_PER_S, quaternion_to_yaw
+from swarm_formation.nodes.conversions import CAMERA_PAN_JOINT, ENCAPSULATION_LE, NS_PER_S, quaternion_to_yaw
 
 
 class CdrReader:
@@ -34,11 +35,11 @@ class CdrReader:
         self.off += struct.calcsize("<" + fmt)
         return values
 
-    def string(self) -> str:
+    def string(self, errors: str = "strict") -> str:
         (n,) = self.take("I", 4)
         if n == 0 or self.off + n > len(self.buf):
             raise ValueError(f"string of length {n} runs past the message")
-        s = bytes(self.buf[self.off:self.off + n - 1]).decode("utf-8")
+        s = bytes(self.buf[self.off:self.off + n - 1]).decode("utf-8", errors=errors)
         self.off += n
         return s
 
@@ -55,6 +56,40 @@ class CdrReader:
         sec, nsec = self.take("iI", 4)
         self.string()
         return sec * NS_PER_S + nsec
+
+
+class CdrWriter:
+    """Appends XCDR1 little-endian primitives, aligned from the end of the encapsulation header."""
+
+    def __init__(self) -> None:
+        self.parts: list = [ENCAPSULATION_LE]
+        self.off = 0
+
+    def align(self, n: int) -> None:
+        pad = (-self.off) % n
+        if pad:
+            self.parts.append(b"\x00" * pad)
+            self.off += pad
+
+    def pack(self, fmt: str, align: int, *values) -> None:
+        self.align(align)
+        data = struct.pack("<" + fmt, *values)
+        self.parts.append(data)
+        self.off += len(data)
+
+    def string(self, s: str) -> None:
+        data = s.encode("utf-8") + b"\x00"
+        self.pack("I", 4, len(data))
+        self.parts.append(data)
+        self.off += len(data)
+
+    def raw(self, data) -> None:
+        """Any buffer (a numpy array's ``.data``: its bytes are copied once, by :meth:`bytes`)."""
+        self.parts.append(data)
+        self.off += memoryview(data).nbytes
+
+    def bytes(self) -> bytes:
+        return b"".join(self.parts)
 
 
 def odom_cdr_to_pose(data: bytes | memoryview) -> tuple[int, np.ndarray]:

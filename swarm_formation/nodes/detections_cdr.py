@@ -18,36 +18,14 @@ import struct
 from typing import Iterable
 
 from swarm_formation.core.detections import ROBOT, Detection
-from swarm_formation.nodes.cdr_reader import CdrReader
-from swarm_formation.nodes.conversions import ENCAPSULATION_LE, NS_PER_S, MarkerRow, markers_to_detections, stamp_parts
+from swarm_formation.nodes.cdr_reader import CdrReader, CdrWriter
+from swarm_formation.nodes.conversions import NS_PER_S, MarkerRow, markers_to_detections, stamp_parts
 
 _ADD, _DELETEALL, _CYLINDER = 0, 3, 3  # visualization_msgs/Marker constants
 
 
-class _Writer:
-    """Appends CDR primitives, aligned from the end of the encapsulation header."""
-
-    def __init__(self) -> None:
-        self.parts: list[bytes] = [ENCAPSULATION_LE]
-        self.off = 0
-
-    def align(self, n: int) -> None:
-        pad = (-self.off) % n
-        if pad:
-            self.parts.append(b"\x00" * pad)
-            self.off += pad
-
-    def pack(self, fmt: str, align: int, *values) -> None:
-        self.align(align)
-        data = struct.pack("<" + fmt, *values)
-        self.parts.append(data)
-        self.off += len(data)
-
-    def string(self, s: str) -> None:
-        data = s.encode("utf-8") + b"\x00"
-        self.pack("I", 4, len(data))
-        self.parts.append(data)
-        self.off += len(data)
+class _Writer(CdrWriter):
+    """A CdrWriter that also writes this package's detection markers."""
 
     def marker(self, sec: int, nsec: int, frame_id: str, ns: str, mid: int, mtype: int, action: int,
                pos: tuple[float, float, float], scale: tuple[float, float, float],
@@ -71,8 +49,6 @@ class _Writer:
         self.string("")  # mesh_file.filename
         self.pack("I?", 4, 0, False)  # mesh_file.data empty, mesh_use_embedded_materials
 
-    def bytes(self) -> bytes:
-        return b"".join(self.parts)
 
 
 def detections_to_cdr(dets: Iterable[Detection], stamp_s: float, frame_id: str,

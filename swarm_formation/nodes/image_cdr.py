@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarm_formation.nodes.conversions import ENCAPSULATION_LE, NS_PER_S, stamp_parts
+from swarm_formation.nodes.cdr_reader import CdrReader, CdrWriter
+from swarm_formation.nodes.conversions import NS_PER_S, stamp_parts
 
 
 @dataclass(frozen=True)
@@ -33,38 +34,21 @@ class RawImage:
         return self.stamp_ns / 1e9
 
 
-def _string(s: str, offset: int) -> tuple[bytes, int]:
-    """A CDR string (uint32 length with the NUL, bytes, NUL) starting 4-aligned at ``offset``."""
-    data = s.encode("utf-8") + b"\x00"
-    return struct.pack("<I", len(data)) + data, offset + 4 + len(data)
-
-
-def _pad(offset: int, align: int) -> bytes:
-    return b"\x00" * ((-offset) % align)
-
-
 def image_to_cdr(img: np.ndarray, stamp_s: float, frame_id: str, encoding: str = "bgr8") -> bytes:
     """The serialized sensor_msgs/Image of an HxWx3 uint8 array."""
     if not isinstance(img, np.ndarray) or img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
         raise ValueError(f"image must be an HxWx3 uint8 array, got {getattr(img, 'dtype', type(img))} "
                          f"{getattr(img, 'shape', '')}")
-    sec, nsec = stamp_parts(stamp_s)
     h, w = int(img.shape[0]), int(img.shape[1])
-    parts = [struct.pack("<iI", sec, nsec)]
-    off = 8
-    s, off = _string(frame_id, off)
-    parts += [s, _pad(off, 4)]
-    off += (-off) % 4
-    parts.append(struct.pack("<II", h, w))
-    off += 8
-    s, off = _string(encoding, off)
-    parts += [s, b"\x00"]  # is_bigendian
-    off += 1
-    parts.append(_pad(off, 4))
-    off += (-off) % 4
-    parts.append(struct.pack("<II", 3 * w, h * w * 3))  # step, data length
-    # One copy of the pixels: join reads the array's buffer directly.
-    return b"".join([ENCAPSULATION_LE, *parts, np.ascontiguousarray(img).data])
+    out = CdrWriter()
+    out.pack("iI", 4, *stamp_parts(stamp_s))
+    out.string(frame_id)
+    out.pack("II", 4, h, w)
+    out.string(encoding)
+    out.pack("B", 1, 0)  # is_bigendian
+    out.pack("II", 4, 3 * w, h * w * 3)  # step, data length
+    out.raw(np.ascontiguousarray(img).data)  # one copy of the pixels, by the final join
+    return out.bytes()
 
 
 def cdr_to_image(data: bytes | memoryview) -> RawImage:
@@ -72,44 +56,28 @@ def cdr_to_image(data: bytes | memoryview) -> RawImage:
 
     Raises ValueError with the reason when the bytes are not such an image.
     """
-    buf = memoryview(data)
-    n = len(buf)
+    r = CdrReader(data)
     try:
-        if bytes(buf[:2]) != b"\x00\x01":
-            raise ValueError("not little-endian CDR (unsupported encapsulation)")
-        body = buf[4:]
-        sec, nsec = struct.unpack_from("<iI", body, 0)
-        off = 8
-        frame_id, off = _read_string(body, off)
-        off += (-off) % 4
-        height, width = struct.unpack_from("<II", body, off)
-        off += 8
-        encoding, off = _read_string(body, off)
-        off += 1  # is_bigendian
-        off += (-off) % 4
-        step, length = struct.unpack_from("<II", body, off)
-        off += 8
+        sec, nsec = r.take("iI", 4)
+        frame_id = r.string(errors="replace")
+        height, width = r.take("II", 4)
+        encoding = r.string(errors="replace")
+        r.take("B", 1)  # is_bigendian
+        step, length = r.take("II", 4)
     except struct.error:
-        raise ValueError(f"truncated Image message ({n} bytes)") from None
+        raise ValueError(f"truncated Image message ({len(r.buf)} bytes)") from None
+    except ValueError as exc:
+        raise ValueError(f"bad string length in Image message ({exc})") from None
+    off, size = r.off, len(r.buf)
     if encoding not in ("bgr8", "rgb8"):
         raise ValueError(f"unsupported encoding {encoding!r} (expected bgr8 or rgb8)")
     if height < 1 or width < 1 or step < 3 * width:
         raise ValueError(f"bad image geometry {width}x{height}, step {step}")
-    if length != height * step or off + length > len(body):
-        raise ValueError(f"image data has {min(length, len(body) - off)} bytes, expected height * step = "
+    if length != height * step or off + length > size:
+        raise ValueError(f"image data has {min(length, size - off)} bytes, expected height * step = "
                          f"{height * step}")
-    pixels = np.frombuffer(body, dtype=np.uint8, count=length, offset=off)
+    pixels = np.frombuffer(r.buf, dtype=np.uint8, count=length, offset=off)
     img = pixels.reshape(height, step)[:, : 3 * width].reshape(height, width, 3)
     if encoding == "rgb8":
         img = img[:, :, ::-1]
     return RawImage(stamp_ns=sec * NS_PER_S + nsec, frame_id=frame_id, encoding=encoding, image=img)
-
-
-def _read_string(body: memoryview, off: int) -> tuple[str, int]:
-    off += (-off) % 4
-    (length,) = struct.unpack_from("<I", body, off)
-    off += 4
-    if length < 1 or off + length > len(body):
-        raise ValueError("bad string length in Image message")
-    text = bytes(body[off:off + length - 1]).decode("utf-8", errors="replace")
-    return text, off + length

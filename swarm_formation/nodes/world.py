@@ -142,7 +142,8 @@ class WorldNode(Node):
         pe, se = pub_events(self.lockstep), sub_events(self.lockstep)
         self.clock_pub = self.create_publisher(Clock, "/clock", 10, **pe)
         # Transient local with the whole run as history: an analysis node that joins late still gets every sample.
-        self.truth_pub = self.create_publisher(PoseArray, "/sim/ground_truth", lockstep_qos(min(self.n_frames(), 5000)), **pe)
+        self.truth_pub = self.create_publisher(PoseArray, "/sim/ground_truth",
+                                               lockstep_qos(min(self.n_frames(), 5000)), **pe)
         self.status_pub = self.create_publisher(String, "/sim/status", 10, **pe)
         self.pubs: dict[int, dict] = {}
         self.inbox: dict[int, deque] = {}
@@ -152,7 +153,8 @@ class WorldNode(Node):
             p = {"odom": self.create_publisher(Odometry, f"{ns}/odom", pq, **pe),
                  "info": self.create_publisher(CameraInfo, f"{ns}/camera/camera_info", pq, **pe)}
             if self.camera:  # 755 KB a frame: two kept (a recorder of images may lose frames if it lags more)
-                p["image"] = self.create_publisher(Image, f"{ns}/camera/image_raw", publisher_qos(self.lockstep, 2), **pe)
+                p["image"] = self.create_publisher(Image, f"{ns}/camera/image_raw", publisher_qos(self.lockstep, 2),
+                                                   **pe)
             else:
                 p["dets"] = self.create_publisher(MarkerArray, f"{ns}/detections", pq, **pe)
             if self.pan_joint:

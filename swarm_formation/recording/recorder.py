@@ -312,7 +312,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.ready_file:
             Path(args.ready_file).touch()
         print(f"recorder: ready, recording into {args.bag}", flush=True)
-        to_match = published_topics(sc, args.record_images) if (sc and args.report_matched) else []
+        expected = published_topics(sc, args.record_images) if (sc and args.report_matched) else []
+        to_match = expected
         deadline = None
         executor = LeanExecutor(node)
         while True:
@@ -321,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
             if to_match:
                 to_match = rec.unmatched(to_match)
                 if not to_match:
-                    report_matched(node, len(published_topics(sc, args.record_images)))
+                    report_matched(node, len(expected))
             if stop["signal"] is not None:
                 now = time.monotonic()
                 deadline = deadline or now + DRAIN_S
