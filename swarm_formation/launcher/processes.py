@@ -151,9 +151,9 @@ def cpu_seconds(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime (fields 14, 15)
 
 
-def stop_all(children: list[Child]) -> None:
-    """SIGINT every process group, then SIGTERM, then SIGKILL; reap them all."""
-    for sig, wait_s in ((signal.SIGINT, STOP_GRACE_S[0]), (signal.SIGTERM, STOP_GRACE_S[1]), (signal.SIGKILL, 1.0)):
+def stop_all(children: list[Child], grace_s: tuple[float, float] = STOP_GRACE_S) -> None:
+    """SIGINT every process group, then SIGTERM, then SIGKILL (after ``grace_s``); reap them all."""
+    for sig, wait_s in ((signal.SIGINT, grace_s[0]), (signal.SIGTERM, grace_s[1]), (signal.SIGKILL, 1.0)):
         alive = [c for c in children if c.poll() is None]
         if not alive:
             break

@@ -25,10 +25,11 @@ import yaml
 
 from swarm_formation.core.errors import ScenarioError
 from swarm_formation.core.scenario import load_scenario, vision_report
-from swarm_formation.launcher.processes import (REPO, Child, clean_stale_shm, cpu_seconds, free_domain_id,
-                                                 node_argv, ros_env, stop_all)
+from swarm_formation.launcher.processes import (REPO, STOP_GRACE_S, Child, clean_stale_shm, cpu_seconds,
+                                                 free_domain_id, node_argv, ros_env, stop_all)
 from swarm_formation.nodes.params import export_params, robot_params
 from swarm_formation.recording import launch as recording
+from swarm_formation.recording.recorder import COMPLETE_WAIT_S
 
 DEFAULT_SCENARIO = REPO / "config" / "paper_fig5.yaml"
 
@@ -315,6 +316,10 @@ class Run:
 
     def _finish(self) -> int:
         self.console.end_progress()
+        # The recorder first, while the robots' nodes still run: a writer of theirs that matched
+        # it late hands over its history only now (recorder.py: COMPLETE_WAIT_S).
+        recorder = [c for c in self.children if c.name == "recorder"]
+        stop_all(recorder, grace_s=(COMPLETE_WAIT_S + 2.0, STOP_GRACE_S[1]))
         stop_all(self.children)
         path = self.out / "summary.json"
         if not path.exists():

@@ -285,6 +285,13 @@ class WorldNode(Node):
                 out.append(f"robot{rid} (joint_states)")
             if self.tracking and self.count_publishers(f"{ns}/camera/pan_command") < 1:
                 out.append(f"robot{rid}/controller (camera/pan_command)")
+            if not self._writer_ready(p["info"], f"{ns}/camera/camera_info", ns, 0):
+                out.append(f"{ns}/camera/camera_info (a reader not matched yet)")
+        # The world's global writers: /clock is volatile (a late match loses what was sent), and
+        # the world is gone when the run ends, so every reader must have matched before frame 0.
+        for pub, topic in ((self.clock_pub, "/clock"), (self.truth_pub, "/sim/ground_truth")):
+            if not self._writer_ready(pub, topic, "", 0):
+                out.append(f"{topic} (a reader not matched yet)")
         if not self.recorder_matched:
             out.append(f"recorder ({RECORDER_MATCHED_TOPIC})")
         return out

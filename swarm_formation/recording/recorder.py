@@ -23,7 +23,9 @@
   ends), if it exists when the recorder closes, goes in as ``/sim/summary``.
 - Never loses data: chunks are flushed and fsync'ed every ``--flush-period``
   (0.25 s) of wall time; SIGINT or SIGTERM drain what is still queued (up to
-  0.5 s) and close the bag completely; a SIGKILL loses at most the last flush
+  0.5 s; with ``--transient-local``, the lock-step runs, until every per-frame
+  topic has as many messages as ``/sim/ground_truth``, up to 10 s) and close the
+  bag completely; a SIGKILL loses at most the last flush
   period, and ``scripts/recover_bag.py`` makes the rest readable.
 - Prints ``recorder: ready`` (and touches ``--ready-file``) once its
   subscriptions exist, and one summary line when it has closed the bag.
@@ -57,6 +59,9 @@ IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 ALWAYS_EXCLUDED = ("/parameter_events", "/sim/recorder_matched")  # the latter: nodes/common.py RECORDER_MATCHED_TOPIC
 DISCOVERY_PERIOD_S = 0.5
 DRAIN_S = 0.5  # after SIGINT/SIGTERM: keep taking queued messages this long (wall s), or until idle
+# ... and in lock-step up to this long, until every per-frame topic has as many messages as the
+# ground truth: a robot's writer that matched the recorder late delivers its history only then.
+COMPLETE_WAIT_S = 10.0
 IDLE_S = 0.1
 VOLATILE = ("/clock", "/sim/status")  # the world publishes these volatile in every mode
 # ... and this one transient local in every mode, real time included, where the world starts
@@ -95,6 +100,12 @@ def published_topics(sc, record_images: bool) -> list[str]:
         if record_images and sc.sensing.mode == "camera":
             topics.append(f"{ns}/camera/image_raw")
     return topics
+
+
+def per_frame_topics(sc, record_images: bool) -> list[str]:
+    """The published topics that carry one message per lock-step frame, like ``/sim/ground_truth``."""
+    camera = sc.sensing.mode == "camera"
+    return [t for t in published_topics(sc, record_images) if camera or not t.endswith("/camera/camera_info")]
 
 
 def clock_ns(cdr: bytes) -> int:
@@ -213,6 +224,11 @@ class Recorder:
         self.first_wall_ns = self.first_wall_ns or now_wall
         self.last_wall_ns = now_wall
 
+    def short_of_frames(self, topics: list[str]) -> list[str]:
+        """Those of ``topics`` (subscribed) with fewer messages than /sim/ground_truth has frames."""
+        frames = self.writer.counts.get("/sim/ground_truth", 0)
+        return [t for t in topics if t in self.subs and self.writer.counts.get(t, 0) < frames]
+
     def unmatched(self, topics: list[str]) -> list[str]:
         """Those of ``topics`` (subscribed, not excluded) whose subscription has matched no publisher yet."""
         return [t for t in topics if t in self.subs and self.subs[t][1].get_publisher_count() < 1]
@@ -314,6 +330,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"recorder: ready, recording into {args.bag}", flush=True)
         expected = published_topics(sc, args.record_images) if (sc and args.report_matched) else []
         to_match = expected
+        # Lock-step: at the stop, wait (COMPLETE_WAIT_S at most) for every frame of these.
+        complete = per_frame_topics(sc, args.record_images) if (sc and args.transient_local) else []
         deadline = None
         executor = LeanExecutor(node)
         while True:
@@ -325,8 +343,16 @@ def main(argv: list[str] | None = None) -> int:
                     report_matched(node, len(expected))
             if stop["signal"] is not None:
                 now = time.monotonic()
-                deadline = deadline or now + DRAIN_S
-                if now >= deadline or now - rec.last_callback >= IDLE_S:
+                deadline = deadline or now + (COMPLETE_WAIT_S if complete else DRAIN_S)
+                idle = now - rec.last_callback >= IDLE_S
+                if idle and not rec.short_of_frames(complete):
+                    break
+                if now >= deadline:
+                    short = rec.short_of_frames(complete)
+                    if short:
+                        print(f"recorder: {len(short)} topics have fewer messages than the "
+                              f"{rec.writer.counts.get('/sim/ground_truth', 0)} frames: {', '.join(short[:5])}",
+                              flush=True)
                     break
     except KeyboardInterrupt:
         pass
