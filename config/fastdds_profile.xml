@@ -40,4 +40,13 @@
       </userTransports>
     </rtps>
   </participant>
+  <!-- Every writer: a reliable writer asks its readers to acknowledge (a heartbeat) every 0.1 s
+       while some sample is unacknowledged, not every 3 s (Fast DDS's default). The world's end
+       waits until its readers (the recorder) acknowledge every frame: with the default it waited
+       one or two heartbeat periods, seconds of every run, for nothing. -->
+  <data_writer profile_name="swarm_formation_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>

@@ -28,4 +28,10 @@
       </userTransports>
     </rtps>
   </participant>
+  <!-- As config/fastdds_profile.xml: a heartbeat every 0.1 s while a sample is unacknowledged. -->
+  <data_writer profile_name="swarm_formation_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>

@@ -54,3 +54,16 @@ def test_the_profile_across_hosts_has_no_shared_memory() -> None:
     root = ET.parse(UDP_PROFILE).getroot()
     assert [t.findtext(f"{NS}type") for t in root.iter(f"{NS}transport_descriptor")] == ["UDPv4"]
     assert [e.text for e in root.iter(f"{NS}useBuiltinTransports")] == ["false"]
+
+
+@pytest.mark.parametrize("profile", [*PROFILES, UDP_PROFILE], ids=lambda p: p.name)
+def test_writers_ask_for_acknowledgements_often(profile: Path) -> None:
+    """Every writer's default profile heartbeats every 0.1 s at most while a sample is unacknowledged: the
+    world's end waits for its readers' acknowledgements of every frame, one heartbeat period (Fast DDS's
+    default: 3 s) at worst."""
+    root = ET.parse(profile).getroot()
+    writers = [w for w in root.iter(f"{NS}data_writer") if w.get("is_default_profile") == "true"]
+    assert len(writers) == 1
+    hb = writers[0].find(f"{NS}times/{NS}heartbeatPeriod")
+    assert hb is not None
+    assert int(hb.findtext(f"{NS}sec")) + int(hb.findtext(f"{NS}nanosec")) / 1e9 <= 0.1
