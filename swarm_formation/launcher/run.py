@@ -468,6 +468,8 @@ class Run:
         if st.get("matched") and self.startup_s is None:
             self.startup_s = time.monotonic() - self.t0
             self.cpu_at["matched"] = self._cpu()
+            if self.bag is not None and not self.args.no_analysis:
+                recording.preload_analysis()
         if st.get("done") and "done" not in self.cpu_at and "matched" in self.cpu_at:
             self.cpu_at["done"] = self._cpu()
         self.console.set_progress(progress_text(st))

@@ -41,10 +41,8 @@ from swarm_formation.nodes import contract
 from swarm_formation.recording.bagio import (
     SUMMARY_TOPIC,
     WALL_SPAN_KEY,
-    bag_info,
+    OpenBag,
     deserialize,
-    iter_messages,
-    scenario_from_bag,
 )
 from swarm_formation.recording.errors import RecordingError
 
@@ -76,8 +74,13 @@ def _stamp_s(stamp) -> float:
 
 def load_run(bag: str | os.PathLike) -> RunData:
     """Read a run's scenario, ground truth, commands, detections and status from its bag."""
-    sc = scenario_from_bag(bag)
-    info = bag_info(bag)
+    with OpenBag(bag) as opened:
+        return _load_run(opened)
+
+
+def _load_run(bag: OpenBag) -> RunData:
+    sc = bag.scenario()
+    info = bag.info()
     M = len(sc.robot_ids)
     gt_t, gt_p = [], []
     commands: dict[int, list] = {rid: [] for rid in sc.robot_ids}
@@ -85,11 +88,11 @@ def load_run(bag: str | os.PathLike) -> RunData:
     status: dict = {}
     world_summary: dict = {}
     topics = [contract.GROUND_TRUTH, contract.STATUS, SUMMARY_TOPIC] + [t for t in info.topics if _ROBOT_TOPIC.match(t)]
-    for m in iter_messages(bag, topics):
+    for m in bag.messages(topics):
         msg = deserialize(m)
         if m.topic == contract.GROUND_TRUTH:
             if len(msg.poses) != M:
-                raise RecordingError(f"{bag}: ground truth has {len(msg.poses)} poses, the scenario {M} robots")
+                raise RecordingError(f"{bag.path}: ground truth has {len(msg.poses)} poses, the scenario {M} robots")
             gt_t.append(_stamp_s(msg.header.stamp))
             gt_p.append([[p.position.x, p.position.y, _yaw(p.orientation)] for p in msg.poses])
         elif m.topic in (contract.STATUS, SUMMARY_TOPIC):
@@ -113,7 +116,7 @@ def load_run(bag: str | os.PathLike) -> RunData:
                         detections[rid].append((_stamp_s(mk.header.stamp), int(mk.id),
                                                 math.hypot(mk.pose.position.x, mk.pose.position.y)))
     if not gt_t:
-        raise RecordingError(f"{bag}: no {contract.GROUND_TRUTH} messages: nothing to analyse")
+        raise RecordingError(f"{bag.path}: no {contract.GROUND_TRUTH} messages: nothing to analyse")
     order = np.argsort(gt_t, kind="stable")
     times, poses = np.asarray(gt_t)[order], np.asarray(gt_p, dtype=float)[order]
     cmds = {rid: np.asarray(v, dtype=float).reshape(-1, 4) for rid, v in commands.items()}

@@ -205,27 +205,66 @@ def _any_reader(path: str | os.PathLike):
     return AnyReader([path], default_typestore=typestore())
 
 
-def bag_info(path: str | os.PathLike) -> BagInfo:
-    """Topics, counts, time span and custom data of a bag (opened with rosbags' AnyReader)."""
-    with _any_reader(path) as reader:
-        with open(Path(path) / "metadata.yaml", encoding="utf-8") as f:
+class OpenBag:
+    """A bag opened once (rosbags' AnyReader), for several reads: its info, messages, scenario.
+
+    Each open parses the bag's summary and message definitions again (about 0.4 s for a run's
+    bag): a reader that needs all three opens it once, ``with OpenBag(path) as bag: ...``.
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        self._opened = _any_reader(self.path)
+        self.reader = None
+
+    def __enter__(self) -> OpenBag:
+        self.reader = self._opened.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._opened.__exit__(*exc)
+
+    def info(self) -> BagInfo:
+        """Topics, counts, time span and custom data (metadata.yaml's)."""
+        with open(self.path / "metadata.yaml", encoding="utf-8") as f:
             meta = yaml.safe_load(f) or {}
         custom = dict((meta.get("rosbag2_bagfile_information") or {}).get("custom_data") or {})
         counts: dict[str, int] = {}
-        for c in reader.connections:
+        for c in self.reader.connections:
             counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
-        return BagInfo(Path(path), {c.topic: c.msgtype for c in reader.connections}, counts,
-                       reader.start_time, reader.end_time, custom)
+        return BagInfo(self.path, {c.topic: c.msgtype for c in self.reader.connections}, counts,
+                       self.reader.start_time, self.reader.end_time, custom)
+
+    def messages(self, topics: list[str] | None = None) -> Iterator[BagMessage]:
+        """Every message (or those of ``topics``) in log-time order, as raw bytes."""
+        conns = [c for c in self.reader.connections if topics is None or c.topic in topics]
+        if not conns:  # (rosbags reads every connection when given none)
+            return
+        for conn, t_ns, raw in self.reader.messages(connections=conns):
+            yield BagMessage(conn.topic, conn.msgtype, t_ns, bytes(raw))
+
+    def scenario(self) -> Scenario:
+        """The scenario the bag was recorded with (its ``/sim/scenario`` message)."""
+        for m in self.messages([SCENARIO_TOPIC]):
+            text = deserialize(m).data
+            try:
+                return parse_scenario(yaml.safe_load(text), f"{self.path}:{SCENARIO_TOPIC}")
+            except (ScenarioError, yaml.YAMLError) as exc:
+                raise RecordingError(f"{self.path}: the stored scenario is invalid: {exc}") from None
+        raise RecordingError(f"{self.path}: no {SCENARIO_TOPIC} message: the bag does not say which scenario it "
+                             "ran")
+
+
+def bag_info(path: str | os.PathLike) -> BagInfo:
+    """Topics, counts, time span and custom data of a bag (opened with rosbags' AnyReader)."""
+    with OpenBag(path) as bag:
+        return bag.info()
 
 
 def iter_messages(path: str | os.PathLike, topics: list[str] | None = None) -> Iterator[BagMessage]:
     """Every message (or those of ``topics``) in log-time order, as raw bytes (rosbags AnyReader)."""
-    with _any_reader(path) as reader:
-        conns = [c for c in reader.connections if topics is None or c.topic in topics]
-        if not conns:  # (rosbags reads every connection when given none)
-            return
-        for conn, t_ns, raw in reader.messages(connections=conns):
-            yield BagMessage(conn.topic, conn.msgtype, t_ns, bytes(raw))
+    with OpenBag(path) as bag:
+        yield from bag.messages(topics)
 
 
 def deserialize(msg: BagMessage):
@@ -250,10 +289,5 @@ def deserialize(msg: BagMessage):
 
 def scenario_from_bag(path: str | os.PathLike) -> Scenario:
     """The scenario a bag was recorded with (its ``/sim/scenario`` message)."""
-    for m in iter_messages(path, [SCENARIO_TOPIC]):
-        text = deserialize(m).data
-        try:
-            return parse_scenario(yaml.safe_load(text), f"{path}:{SCENARIO_TOPIC}")
-        except (ScenarioError, yaml.YAMLError) as exc:
-            raise RecordingError(f"{path}: the stored scenario is invalid: {exc}") from None
-    raise RecordingError(f"{path}: no {SCENARIO_TOPIC} message: the bag does not say which scenario it ran")
+    with OpenBag(path) as bag:
+        return bag.scenario()

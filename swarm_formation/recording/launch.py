@@ -13,6 +13,7 @@
 - with ``--live``, :func:`check_live` on the arguments and :func:`live_launch`: the live
   view's command line (``python -m swarm_formation.recording.live``, a Foxglove
   WebSocket server); the launcher starts it with the nodes and stops it with them;
+- :func:`preload_analysis` once every node has matched: the analysis's imports, in the background;
 - :func:`finish` after the run: the recorder has closed the bag when the
   launcher stopped it (SIGINT); a bag a killed recorder left is recovered; then
   ``scripts/analyze_bag.py``'s analysis writes ``DIR/analysis/`` unless
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -135,6 +137,23 @@ def recorder_profile() -> Path:
     if not RECORDER_PROFILE.is_file():
         raise ResourceError(f"{RECORDER_PROFILE}: no such file (package data of swarm_formation.recording)")
     return RECORDER_PROFILE
+
+
+def preload_analysis() -> threading.Thread:
+    """Import what :func:`finish`'s analysis needs (matplotlib, rosbags and its typestore) in a background
+    thread, while the run goes on: at the end they cost 1-1.5 s of the run's wall time, during a lock-step
+    run a core is mostly idle."""
+
+    def load() -> None:
+        from swarm_formation.core.viz import plots  # noqa: F401
+        from swarm_formation.recording import analysis  # noqa: F401
+        from swarm_formation.recording.bagio import typestore
+
+        typestore()
+
+    t = threading.Thread(target=load, daemon=True, name="preload-analysis")
+    t.start()
+    return t
 
 
 def finish(bag: Path, out: Path, say: Callable[[str], None], *, analysis: bool = True, video: bool = False) -> None:
