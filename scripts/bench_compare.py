@@ -3,12 +3,12 @@
 
 Usage::
 
-    python scripts/bench_compare.py REF [--bench perception|sim] [--runs N] [--bench-args "..."]
+    python scripts/bench_compare.py REF [--bench perception|sim|run] [--runs N] [--warmup N] [--bench-args "..."]
 
 REF is checked out into a temporary worktree (``git worktree add --detach``, removed afterwards);
 each side runs its own copy of the bench script with ``PYTHONPATH`` pointing at its own tree, one
 process per run, the two sides alternating (REF, HEAD, REF, HEAD, ...) so that a change of the
-machine's load hits both. HEAD is this checkout as it is (uncommitted changes included, and said).
+machine's load hits both, after ``--warmup`` unmeasured runs of each. HEAD is this checkout as it is (uncommitted changes included, and said).
 Printed per metric: the median of each side over the runs, and HEAD / REF (above 1: HEAD faster
 for rates, slower for CPU seconds); with the load average before and after, which every such
 number depends on. The benches and their default arguments:
@@ -16,7 +16,11 @@ number depends on. The benches and their default arguments:
 - ``perception``: ``scripts/bench_perception.py --no-accuracy --repeats 3``: render and estimate,
   frames/s of CPU time, per camera case;
 - ``sim``: ``scripts/bench_sim.py --config config/paper_fig5.yaml --lanes 1 --repeats 1
-  --duration 10``: the in-process simulator's real-time factor per sensing mode.
+  --duration 10``: the in-process simulator's real-time factor per sensing mode;
+- ``run``: ``scripts/run_swarm.py`` as the README runs it (Fig. 5, lock-step, recorded, analysed),
+  each run into its own temporary ``--out``: the whole command's wall and CPU, and from its
+  ``launcher.json`` and ``summary.json`` the start-up (launch to every node matched), the frame
+  loop's wall time and the CPU its processes spent in the loop (``run_cpu_s``).
 
 Each run's CPU seconds (user + system of the bench process and its children) and wall seconds are
 compared too.
@@ -25,6 +29,7 @@ compared too.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import resource
@@ -41,6 +46,7 @@ BENCHES = {
     "perception": ("scripts/bench_perception.py", ["--no-accuracy", "--repeats", "3"]),
     "sim": ("scripts/bench_sim.py", ["--config", "config/paper_fig5.yaml", "--lanes", "1", "--repeats", "1",
                                      "--duration", "10"]),
+    "run": ("scripts/run_swarm.py", []),
 }
 
 
@@ -62,6 +68,8 @@ def parse(bench: str, text: str) -> dict[str, float]:
                          line)
             if m and case:
                 out[f"{m.group(1)}, {case} (frames/s CPU)"] = float(m.group(3))
+    elif bench == "run":
+        out.update(json.loads(text) if text.startswith("{") else {})
     elif bench == "sim":
         for line in text.splitlines():
             m = re.match(r"\s*(.+?): median real-time factor\s+([\d.]+) x", line)
@@ -76,14 +84,31 @@ def run_once(tree: Path, bench: str, args: list[str]) -> tuple[dict[str, float],
     if not script.exists():
         return {}, float("nan"), float("nan"), f"{BENCHES[bench][0]} does not exist there"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree), *filter(None, [os.environ.get("PYTHONPATH")])]))
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, str(script), *args], cwd=tree, env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    with tempfile.TemporaryDirectory(prefix="bench_run_") as out:
+        extra = ["--out", out] if bench == "run" else []
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, str(script), *args, *extra], cwd=tree, env=env, capture_output=True,
+                              text=True)
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        text = run_metrics(Path(out)) if bench == "run" else proc.stdout
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    err = "" if proc.returncode == 0 else f"exit {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]}"
-    return parse(bench, proc.stdout), cpu, wall, err
+    last = (proc.stderr or proc.stdout).strip().splitlines()[-1:]
+    err = "" if proc.returncode == 0 else f"exit {proc.returncode}: {last}"
+    return parse(bench, text), cpu, wall, err
+
+
+def run_metrics(out: Path) -> str:
+    """A run's start-up, loop wall and loop CPU (JSON) from its launcher.json and summary.json ('' if missing)."""
+    try:
+        launcher = json.loads((out / "launcher.json").read_text())
+        summary = json.loads((out / "summary.json").read_text())
+    except (OSError, ValueError):
+        return ""
+    got = {"start-up (s)": launcher.get("startup_s"), "frame loop wall (s)": summary.get("wall_time_s"),
+           "frame loop CPU, all processes (s)": sum((launcher.get("run_cpu_s") or {}).values()) or None}
+    return json.dumps({k: v for k, v in got.items() if v is not None})
 
 
 def main() -> int:
@@ -91,10 +116,14 @@ def main() -> int:
     ap.add_argument("ref", help="git ref to compare HEAD against (commit, branch, tag)")
     ap.add_argument("--bench", choices=sorted(BENCHES), default="perception")
     ap.add_argument("--runs", type=int, default=3, help="runs of each side (default: %(default)s)")
+    ap.add_argument("--warmup", type=int, default=1,
+                    help="unmeasured runs of each side first (default: %(default)s: a fresh tree compiles and "
+                         "caches the estimator's compiled loops on its first run)")
     ap.add_argument("--bench-args", help="arguments for the bench instead of its defaults (one string)")
     args = ap.parse_args()
-    if args.runs < 1:
-        print(f"bench_compare: --runs must be at least 1, got {args.runs}", file=sys.stderr)
+    if args.runs < 1 or args.warmup < 0:
+        print(f"bench_compare: --runs must be at least 1 and --warmup at least 0, got {args.runs}, {args.warmup}",
+              file=sys.stderr)
         return 2
     try:
         ref_sha = _git("rev-parse", "--verify", f"{args.ref}^{{commit}}")
@@ -115,6 +144,10 @@ def main() -> int:
             print(f"REF  {args.ref} = {ref_sha[:10]}\nHEAD {head_sha[:10]}{' + uncommitted changes' if dirty else ''}")
             print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} ({os.cpu_count()} cores)",
                   flush=True)
+            for k in range(args.warmup):
+                for side, tree in sides.items():
+                    run_once(tree, args.bench, bench_args)
+                    print(f"  warm-up {k + 1} {side}", flush=True)
             for k in range(args.runs):
                 for side, tree in sides.items():
                     got, cpu, wall, err = run_once(tree, args.bench, bench_args)
