@@ -8,7 +8,8 @@ Usage::
 REF is checked out into a temporary worktree (``git worktree add --detach``, removed afterwards);
 each side runs its own copy of the bench script with ``PYTHONPATH`` pointing at its own tree, one
 process per run, the two sides alternating (REF, HEAD, REF, HEAD, ...) so that a change of the
-machine's load hits both, after ``--warmup`` unmeasured runs of each. HEAD is this checkout as it is (uncommitted changes included, and said).
+machine's load hits both, after ``--warmup`` unmeasured runs of each. HEAD is this checkout as it
+is (uncommitted changes included, and said).
 Printed per metric: the median of each side over the runs, and HEAD / REF (above 1: HEAD faster
 for rates, slower for CPU seconds); with the load average before and after, which every such
 number depends on. The benches and their default arguments:
