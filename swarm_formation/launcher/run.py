@@ -51,7 +51,7 @@ from swarm_formation.recording.recorder import COMPLETE_MAX_S
 RESULTS_WAIT_S = 10.0  # wall s the launcher waits for the world's results once it has ended
 RESULTS_AFTER_EXIT_S = 3.0  # ... and at most this long after its process is gone (a loaded host is slow)
 
-PROCESS_MODES = ("node", "robot", "swarm")
+PROCESS_MODES = ("node", "robot", "cores", "swarm")
 # One process per robot: less CPU per frame than one per node, and its robots' work is not serialised on one
 # core as one process for the whole swarm would (docs/ROS.md, "Processes", has the measurement).
 DEFAULT_PROCESSES = "robot"
@@ -64,6 +64,10 @@ def robot_processes(robots: tuple[int, ...], camera: bool, mode: str) -> list[tu
         return [(f"robot{rid}/{kind}", [(kind, rid)]) for rid in robots for kind, _ in nodes[rid]]
     if mode == "robot":
         return [(f"robot{rid}", nodes[rid]) for rid in robots]
+    if mode == "cores":  # robot k in process k mod n: the first frames of a lock-step frame go to different cores
+        n = min(len(robots), os.cpu_count() or 1)
+        groups = [robots[j::n] for j in range(n)]
+        return [("robots" + "+".join(map(str, g)), [x for rid in g for x in nodes[rid]]) for g in groups]
     return [("robots", [n for rid in robots for n in nodes[rid]])] if robots else []
 
 
@@ -94,7 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(config/fastdds_udp_profile.xml: no shared memory); default: localhost only")
     p.add_argument("--processes", choices=PROCESS_MODES, default=DEFAULT_PROCESSES,
                    help="robot nodes per process: node (one process per node), robot (a robot's nodes in one), "
-                        "swarm (every robot's nodes in one); the world is always its own (default: %(default)s)")
+                        "cores (the robots spread over one process per core), swarm (every robot's nodes in one); "
+                        "the world is always its own (default: %(default)s)")
     p.add_argument("--cmd-vel-stamped", action="store_true",
                    help="controllers publish geometry_msgs/TwistStamped on cmd_vel (as ros2_control bases take)")
     p.add_argument("--export-params", metavar="DIR",

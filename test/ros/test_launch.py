@@ -106,7 +106,8 @@ def test_same_seed_twice_identical_and_equal_to_in_process_simulator(tmp_path, d
         assert code == 0 and "node died" not in run.output, run.output
         outs.append(_trajectory(out))
         names = json.loads((out / "launcher.json").read_text())["processes"]
-        assert len(names) == 1 + {"node": 8, "robot": 4, "swarm": 1}[processes], names
+        assert len(names) == 1 + {"node": 8, "robot": 4, "cores": min(4, os.cpu_count() or 1), "swarm": 1}[processes], \
+            names
     ref = simulate(load_scenario(scenario))
     t_ref, p_ref, _ = ref.log.arrays()
     for t, p in outs:
