@@ -102,38 +102,55 @@ class LeanExecutor:
                                                                                "clients", "guards", "waitables"))
         key = (subs, timers, services, clients, guards, waitables)
         if key != self._key:  # an entity was created or destroyed: size a new wait set
-            self._check_supported(key)
-            num_events = 0
-            extra = [0, 0, 0, 0, 0]
-            for w in waitables:
-                c = w.get_num_entities()
-                extra[0] += c.num_subscriptions
-                extra[1] += c.num_guard_conditions
-                extra[2] += c.num_timers
-                extra[3] += c.num_clients
-                extra[4] += c.num_services
-                num_events += c.num_events
-            self._wait_set = _rclpy.WaitSet(len(subs) + extra[0], len(guards) + 1 + extra[1],
-                                            len(timers) + extra[2], len(clients) + extra[3],
-                                            len(services) + extra[4], num_events, self.context.handle)
-            self._key = key
-            self._plain_callback = {id(s): s._callback_type is Subscription.CallbackType.MessageOnly for s in subs}
+            self._rebuild(key)
         ws = self._wait_set
         ws.clear_entities()
-        for s in subs:
-            ws.add_subscription(s.handle)
-        for t in timers:
-            ws.add_timer(t.handle)
-        for c in clients:
-            ws.add_client(c.handle)
-        for s in services:
-            ws.add_service(s.handle)
-        for g in guards:
-            ws.add_guard_condition(g.handle)
-        ws.add_guard_condition(self._sigint_gc.handle)
+        # Handles and bound methods looked up once per wait set: per wake-up this loop is the cost
+        # that grows with the entities (a robot node's six parameter services among them).
+        for add, handles in self._adds:
+            for h in handles:
+                add(h)
         for w in waitables:
             w.add_to_wait_set(ws)
         return ws
+
+    def _rebuild(self, key: tuple) -> None:
+        """A wait set sized for these entities, and what each wake-up needs of them, looked up once."""
+        subs, timers, services, clients, guards, waitables = key
+        self._check_supported(key)
+        num_events = 0
+        extra = [0, 0, 0, 0, 0]
+        for w in waitables:
+            c = w.get_num_entities()
+            extra[0] += c.num_subscriptions
+            extra[1] += c.num_guard_conditions
+            extra[2] += c.num_timers
+            extra[3] += c.num_clients
+            extra[4] += c.num_services
+            num_events += c.num_events
+        ws = self._wait_set = _rclpy.WaitSet(len(subs) + extra[0], len(guards) + 1 + extra[1],
+                                             len(timers) + extra[2], len(clients) + extra[3],
+                                             len(services) + extra[4], num_events, self.context.handle)
+        self._key = key
+        self._adds = [(ws.add_subscription, [e.handle for e in subs]), (ws.add_timer, [e.handle for e in timers]),
+                      (ws.add_client, [e.handle for e in clients]), (ws.add_service, [e.handle for e in services]),
+                      (ws.add_guard_condition, [e.handle for e in guards] + [self._sigint_gc.handle])]
+        # Per kind, in wait-set order: (pointer, entity, handle) for finding the ready ones.
+        self._order = {kind: [(e.handle.pointer, e, e.handle) for e in entities]
+                       for kind, entities in (("timer", timers), ("subscription", subs), ("guard_condition", guards),
+                                              ("client", clients), ("service", services))}
+        self._plain_callback = {id(s): s._callback_type is Subscription.CallbackType.MessageOnly for s in subs}
+
+    def _ready(self, ws, kind: str) -> list[tuple]:
+        """The (pointer, entity, handle) of this kind that the last wait found ready, in wait-set order."""
+        entities = self._order[kind]
+        if not entities:
+            return []
+        ready = ws.get_ready_entities(kind)
+        if not ready:
+            return []
+        ready = set(ready)
+        return [x for x in entities if x[0] in ready]
 
     def _check_supported(self, key: tuple) -> None:
         """Refuse what this executor cannot run as rclpy would (module docstring)."""
@@ -154,56 +171,42 @@ class LeanExecutor:
                         f"use rclpy's executors for coroutines")
 
     def _serve(self, ws) -> int:
-        subs, timers, services, clients, guards, waitables = self._key
         served = 0
-        if timers:
-            ready = set(ws.get_ready_entities("timer"))
-            for t in timers:
-                if t.handle.pointer in ready and t.handle.is_timer_ready():
-                    t.handle.call_timer()
-                    t.callback()
-                    served += 1
-        if subs:
-            ready = set(ws.get_ready_entities("subscription"))
-            for s in subs:
-                if s.handle.pointer in ready:
-                    plain = self._plain_callback[id(s)]
-                    for _ in range(DRAIN_MAX if self.drain else 1):
-                        taken = s.handle.take_message(s.msg_type, s.raw)
-                        if taken is None:
-                            break
-                        served += 1
-                        if plain:
-                            s.callback(taken[0])
-                        else:
-                            s.callback(*taken)
-        if guards:
-            ready = set(ws.get_ready_entities("guard_condition"))
-            for g in guards:
-                if g.handle.pointer in ready and g.callback is not None:
-                    g.callback()
-                    served += 1
-        if clients:
-            ready = set(ws.get_ready_entities("client"))
-            for c in clients:
-                if c.handle.pointer in ready:
-                    header, response = c.handle.take_response(c.srv_type.Response)
-                    if header is not None:
-                        try:
-                            future = c.get_pending_request(header.request_id.sequence_number)
-                        except KeyError:
-                            continue  # the request was cancelled
-                        future.set_result(response)
-                        served += 1
-        if services:
-            ready = set(ws.get_ready_entities("service"))
-            for s in services:
-                if s.handle.pointer in ready:
-                    request, header = s.handle.service_take_request(s.srv_type.Request)
-                    if header is not None:
-                        s.send_response(s.callback(request, s.srv_type.Response()), header)
-                        served += 1
-        for w in waitables:
+        for _, t, h in self._ready(ws, "timer"):
+            if h.is_timer_ready():
+                h.call_timer()
+                t.callback()
+                served += 1
+        for _, s, h in self._ready(ws, "subscription"):
+            plain = self._plain_callback[id(s)]
+            for _ in range(DRAIN_MAX if self.drain else 1):
+                taken = h.take_message(s.msg_type, s.raw)
+                if taken is None:
+                    break
+                served += 1
+                if plain:
+                    s.callback(taken[0])
+                else:
+                    s.callback(*taken)
+        for _, g, _h in self._ready(ws, "guard_condition"):
+            if g.callback is not None:
+                g.callback()
+                served += 1
+        for _, c, h in self._ready(ws, "client"):
+            header, response = h.take_response(c.srv_type.Response)
+            if header is not None:
+                try:
+                    future = c.get_pending_request(header.request_id.sequence_number)
+                except KeyError:
+                    continue  # the request was cancelled
+                future.set_result(response)
+                served += 1
+        for _, s, h in self._ready(ws, "service"):
+            request, header = h.service_take_request(s.srv_type.Request)
+            if header is not None:
+                s.send_response(s.callback(request, s.srv_type.Response()), header)
+                served += 1
+        for w in self._key[5]:
             if w.is_ready(ws):
                 _run_coroutine(w.execute(w.take_data()))
                 served += 1
