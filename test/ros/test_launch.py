@@ -115,6 +115,31 @@ def test_same_seed_twice_identical_and_equal_to_in_process_simulator(tmp_path, d
         np.testing.assert_array_equal(p, p_ref)
 
 
+def test_a_realistic_camera_through_the_ros_system_is_the_in_process_simulator(tmp_path, domain_id):
+    # The realistic imaging preset (blur, motion blur from the robot's own motion, sensor noise drawn per
+    # camera, JPEG, a tilted mount) renders in the world node and is estimated in the robots' nodes: the
+    # lock-step run is the in-process one bit for bit, so what the in-process Fig. 6 realistic study
+    # measures is what the ROS system does.
+    import yaml
+
+    from swarm_formation.core.sim.simulator import simulate
+
+    scenario = short_fig5(tmp_path, duration_s=2.0, shift=NEAR)
+    doc = yaml.safe_load(scenario.read_text())
+    doc["camera"]["imaging"] = {"preset": "realistic"}
+    scenario.write_text(yaml.safe_dump(doc))
+    out = tmp_path / "out"
+    run = Launch("--config", str(scenario), "--out", str(out), "--domain-id", str(domain_id), "--no-record")
+    run.wait()  # exit 1: 2 s do not reach the goal
+    assert "node died" not in run.output and (out / "trajectory.npz").exists(), run.output
+    t, p = _trajectory(out)
+    ref = simulate(load_scenario(scenario))
+    t_ref, p_ref, _ = ref.log.arrays()
+    assert len(t) > 40
+    np.testing.assert_array_equal(t, t_ref)
+    np.testing.assert_array_equal(p, p_ref)
+
+
 @pytest.mark.parametrize("processes", PROCESS_MODES)
 def test_graph_isolation_then_sigint_stops_everything(tmp_path, domain_id, processes):
     scenario = short_fig5(tmp_path, duration_s=600.0, shift=(40.0, 0.0))
