@@ -11,10 +11,14 @@ so that overhead, not the perception or the control, set the run's speed.
 holds: subscriptions, timers, services, clients, guard conditions and waitables
 (the QoS-event handlers that rclpy adds to publishers and subscriptions), all
 callbacks run in this thread, one wait set kept while the node's entities stay
-the same. Every ready entity of a wake-up is served before the next wait, in
-rclpy's order (timers, subscriptions, guards, clients, services, then
-waitables). Ctrl-C wakes the wait (a SIGINT guard condition, as in rclpy), and a
-shut-down context raises :class:`ExternalShutdownException` like rclpy's.
+the same. Services and waitables join the wait set every ``SERVICE_PERIOD_S``
+(0.1 s) rather than on every wake-up (a wait without them ends in time to take
+them in): a node's parameter services and QoS-event handlers are most of its
+entities, and they are what made an idle wake-up cost 60-130 us. Every ready
+entity of a wake-up is served before the next wait, in rclpy's order (timers,
+subscriptions, guards, clients, services, then waitables). Ctrl-C wakes the wait
+(a SIGINT guard condition, as in rclpy), and a shut-down context raises
+:class:`ExternalShutdownException` like rclpy's.
 
 What it does not do, it refuses when it first sees the entity (it builds its wait
 set anew whenever the node's entities change): a callback that is a coroutine
@@ -37,6 +41,7 @@ gives the same results).
 from __future__ import annotations
 
 import inspect
+import time
 
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException
@@ -47,6 +52,21 @@ from rclpy.subscription import Subscription
 from swarm_formation.nodes.errors import UnsupportedEntityError
 
 DRAIN_MAX = 10_000  # drain=True: at most this many messages of one subscription per wake-up (never starve the rest)
+# Services (every node's parameter services) and waitables (rclpy's QoS-event handlers) join the wait
+# set at least this often, not on every wake-up: they are most of a robot node's entities, the wait
+# set's cost grows with the entities, and a lock-step frame wakes the executor several times. A service
+# request or a QoS event then waits at most this long (wall s).
+SERVICE_PERIOD_S = 0.1
+
+
+_KINDS = ("subscriptions", "timers", "services", "clients", "guards", "waitables")
+
+
+def _entities(node, kind: str) -> list:
+    """A node's entities of one kind: rclpy's own list (its property is a generator, a tenth of an idle
+    wake-up over two nodes), else the property's items."""
+    own = getattr(node, "_Node__waitables" if kind == "waitables" else f"_{kind}", None)
+    return own if isinstance(own, list) else list(getattr(node, kind))
 
 
 class LeanExecutor:
@@ -65,6 +85,8 @@ class LeanExecutor:
         self._sigint_gc = SignalHandlerGuardCondition(self.context)
         self._key: tuple | None = None
         self._wait_set = None
+        self._services_at = -float("inf")  # when services were last in the wait set (time.monotonic)
+        self._with_waitables = True
 
     # ------------------------------------------------------------------ public
 
@@ -76,7 +98,14 @@ class LeanExecutor:
     def spin_once(self, timeout_sec: float | None = None) -> int:
         """Wait for work up to ``timeout_sec`` (None: forever), serve everything ready; return how many
         callbacks ran (messages taken, timers fired, ...)."""
-        ws = self._prepare()
+        now = time.monotonic()
+        with_services = now - self._services_at >= SERVICE_PERIOD_S  # and the waitables
+        if with_services:
+            self._services_at = now
+        else:  # wake up in time to take the services in again
+            left = SERVICE_PERIOD_S - (now - self._services_at)
+            timeout_sec = left if timeout_sec is None else min(timeout_sec, left)
+        ws = self._prepare(with_services)
         ws.wait(-1 if timeout_sec is None else int(max(timeout_sec, 0.0) * 1e9))
         if not self.context.ok():
             raise ExternalShutdownException()
@@ -91,27 +120,24 @@ class LeanExecutor:
 
     # ------------------------------------------------------------------ internals
 
-    def _prepare(self):
-        if len(self.nodes) == 1:
-            n = self.node
-            subs, timers, services = list(n.subscriptions), list(n.timers), list(n.services)
-            clients, guards, waitables = list(n.clients), list(n.guards), list(n.waitables)
-        else:
-            subs, timers, services, clients, guards, waitables = ([e for n in self.nodes for e in getattr(n, kind)]
-                                                                  for kind in ("subscriptions", "timers", "services",
-                                                                               "clients", "guards", "waitables"))
-        key = (subs, timers, services, clients, guards, waitables)
+    def _prepare(self, with_services: bool = True):
+        key = tuple([e for n in self.nodes for e in _entities(n, kind)] for kind in _KINDS)
+        subs, timers, services, clients, guards, waitables = key
         if key != self._key:  # an entity was created or destroyed: size a new wait set
             self._rebuild(key)
         ws = self._wait_set
         ws.clear_entities()
         # Handles and bound methods looked up once per wait set: per wake-up this loop is the cost
         # that grows with the entities (a robot node's six parameter services among them).
-        for add, handles in self._adds:
+        for kind, add, handles in self._adds:
+            if kind == "service" and not with_services:
+                continue
             for h in handles:
                 add(h)
-        for w in waitables:
-            w.add_to_wait_set(ws)
+        self._with_waitables = with_services
+        if with_services:
+            for w in waitables:
+                w.add_to_wait_set(ws)
         return ws
 
     def _rebuild(self, key: tuple) -> None:
@@ -132,9 +158,12 @@ class LeanExecutor:
                                              len(timers) + extra[2], len(clients) + extra[3],
                                              len(services) + extra[4], num_events, self.context.handle)
         self._key = key
-        self._adds = [(ws.add_subscription, [e.handle for e in subs]), (ws.add_timer, [e.handle for e in timers]),
-                      (ws.add_client, [e.handle for e in clients]), (ws.add_service, [e.handle for e in services]),
-                      (ws.add_guard_condition, [e.handle for e in guards] + [self._sigint_gc.handle])]
+        self._adds = [("subscription", ws.add_subscription, [e.handle for e in subs]),
+                      ("timer", ws.add_timer, [e.handle for e in timers]),
+                      ("client", ws.add_client, [e.handle for e in clients]),
+                      ("service", ws.add_service, [e.handle for e in services]),
+                      ("guard_condition", ws.add_guard_condition,
+                       [e.handle for e in guards] + [self._sigint_gc.handle])]
         # Per kind, in wait-set order: (pointer, entity, handle) for finding the ready ones.
         self._order = {kind: [(e.handle.pointer, e, e.handle) for e in entities]
                        for kind, entities in (("timer", timers), ("subscription", subs), ("guard_condition", guards),
@@ -206,7 +235,7 @@ class LeanExecutor:
             if header is not None:
                 s.send_response(s.callback(request, s.srv_type.Response()), header)
                 served += 1
-        for w in self._key[5]:
+        for w in self._key[5] if self._with_waitables else ():
             if w.is_ready(ws):
                 _run_coroutine(w.execute(w.take_data()))
                 served += 1

@@ -79,6 +79,56 @@ def test_parameter_services_answer(ctx) -> None:
     server.destroy_node()
 
 
+def test_a_service_request_wakes_an_executor_waiting_without_timeout(ctx) -> None:
+    # Services join the wait set only every SERVICE_PERIOD_S (executor.py): a wait that leaves them out
+    # returns in time to take them in again, so spin_once(None) still answers a request that comes alone.
+    import threading
+
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Int32
+
+    from swarm_formation.nodes.executor import LeanExecutor
+
+    server = rclpy.create_node("lean_waiting_server", context=ctx)
+    server.declare_parameter("answer", 7)
+    server.create_subscription(Int32, "/lean_waiting_wake", lambda m: None, 10)  # to wake it at the end
+    lean = LeanExecutor(server)
+    lean.spin_once(0.0)  # services in: the next waits leave them out for a while
+    client_node = rclpy.create_node("lean_waiting_client", context=ctx)
+    other = SingleThreadedExecutor(context=ctx)
+    other.add_node(client_node)
+    client = client_node.create_client(GetParameters, "/lean_waiting_server/get_parameters")
+    wake = client_node.create_publisher(Int32, "/lean_waiting_wake", 10)
+    served = []
+    stop = threading.Event()
+
+    def serve() -> None:
+        while not stop.is_set():
+            served.append(lean.spin_once(None))
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        deadline = time.monotonic() + 10
+        while not client.service_is_ready() and time.monotonic() < deadline:
+            other.spin_once(timeout_sec=0.02)
+        future = client.call_async(GetParameters.Request(names=["answer"]))
+        deadline = time.monotonic() + 10
+        while not future.done() and time.monotonic() < deadline:
+            other.spin_once(timeout_sec=0.02)
+        assert future.done() and future.result().values[0].integer_value == 7
+    finally:
+        stop.set()
+        deadline = time.monotonic() + 10
+        while thread.is_alive() and time.monotonic() < deadline:  # a message wakes its wait: it sees stop
+            wake.publish(Int32(data=0))
+            thread.join(timeout=0.1)
+        client_node.destroy_node()
+        server.destroy_node()
+    assert sum(served) >= 1
+
+
 def test_shut_down_context_raises_external_shutdown(ctx) -> None:
     from rclpy.executors import ExternalShutdownException
 
