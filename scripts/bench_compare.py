@@ -3,7 +3,8 @@
 
 Usage::
 
-    python scripts/bench_compare.py REF [--bench perception|sim|run] [--runs N] [--warmup N] [--bench-args "..."]
+    python scripts/bench_compare.py REF [--bench perception|sim|run|executor] [--runs N] [--warmup N]
+        [--bench-args "..."] [--head-script]
 
 REF is checked out into a temporary worktree (``git worktree add --detach``, removed afterwards);
 each side runs its own copy of the bench script with ``PYTHONPATH`` pointing at its own tree, one
@@ -21,7 +22,13 @@ number depends on. The benches and their default arguments:
 - ``run``: ``scripts/run_swarm.py`` as the README runs it (Fig. 5, lock-step, recorded, analysed),
   each run into its own temporary ``--out``: the whole command's wall and CPU, and from its
   ``launcher.json`` and ``summary.json`` the start-up (launch to every node matched), the frame
-  loop's wall time and the CPU its processes spent in the loop (``run_cpu_s``).
+  loop's wall time and the CPU its processes spent in the loop (``run_cpu_s``);
+- ``executor``: ``scripts/bench_executor.py --seconds 2 --repeats 3``: CPU per received message
+  with rclpy's executor and LeanExecutor, and LeanExecutor's idle wake-up (an older ref's script
+  may not print the latter).
+
+``--head-script``: the REF side runs HEAD's copy of the bench script (copied into its tree, so it
+imports REF's package): for a measure the script at REF does not print yet.
 
 Each run's CPU seconds (user + system of the bench process and its children) and wall seconds are
 compared too.
@@ -48,6 +55,7 @@ BENCHES = {
     "sim": ("scripts/bench_sim.py", ["--config", "config/paper_fig5.yaml", "--lanes", "1", "--repeats", "1",
                                      "--duration", "10"]),
     "run": ("scripts/run_swarm.py", []),
+    "executor": ("scripts/bench_executor.py", ["--seconds", "2", "--repeats", "3"]),
 }
 
 
@@ -69,6 +77,14 @@ def parse(bench: str, text: str) -> dict[str, float]:
                          line)
             if m and case:
                 out[f"{m.group(1)}, {case} (frames/s CPU)"] = float(m.group(3))
+    elif bench == "executor":
+        for line in text.splitlines():
+            m = re.match(r"\s*(rclpy|lean): median\s+([\d.]+) us CPU per message", line)
+            if m:
+                out[f"{m.group(1)} executor, per message (us)"] = float(m.group(2))
+            m = re.match(r"lean idle wake-up over (\d+) nodes: median\s+([\d.]+) us", line)
+            if m:
+                out[f"lean idle wake-up, {m.group(1)} nodes (us)"] = float(m.group(2))
     elif bench == "run":
         out.update(json.loads(text) if text.startswith("{") else {})
     elif bench == "sim":
@@ -120,6 +136,8 @@ def main() -> int:
     ap.add_argument("--warmup", type=int, default=1,
                     help="unmeasured runs of each side first (default: %(default)s: a fresh tree compiles and "
                          "caches the estimator's compiled loops on its first run)")
+    ap.add_argument("--head-script", action="store_true",
+                    help="run HEAD's bench script on the REF side too (it imports REF's package)")
     ap.add_argument("--bench-args", help="arguments for the bench instead of its defaults (one string)")
     args = ap.parse_args()
     if args.runs < 1 or args.warmup < 0:
@@ -138,6 +156,9 @@ def main() -> int:
         ref_tree = Path(tmp) / "ref"
         _git("worktree", "add", "--detach", str(ref_tree), ref_sha)
         try:
+            if args.head_script:
+                script = BENCHES[args.bench][0]
+                (ref_tree / script).write_bytes((ROOT / script).read_bytes())
             sides = {"REF": ref_tree, "HEAD": ROOT}
             metrics: dict[str, dict[str, list[float]]] = {"REF": {}, "HEAD": {}}
             load0 = os.getloadavg()
@@ -165,7 +186,7 @@ def main() -> int:
                 ref_v = statistics.median(metrics["REF"].get(name, [float("nan")]))
                 head_v = statistics.median(metrics["HEAD"].get(name, [float("nan")]))
                 ratio = head_v / ref_v if ref_v else float("nan")
-                note = "  (seconds: below 1 is faster)" if name.endswith("(s)") else ""
+                note = "  (time: below 1 is faster)" if name.endswith(("(s)", "(us)")) else ""
                 print(f"{name:<{width}}  {ref_v:10.2f}  {head_v:10.2f}  {ratio:6.2f} x{note}")
             print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
         finally:

@@ -1,12 +1,18 @@
 #!/usr/bin/env python3
 """Benchmark: CPU per received message, rclpy's SingleThreadedExecutor against LeanExecutor (prints; never fails).
 
-    python scripts/bench_executor.py [--seconds 4] [--rate 1000] [--repeats 3]
+    python scripts/bench_executor.py [--seconds 4] [--rate 1000] [--repeats 3] [--idle-nodes 2,16]
 
 A publisher process sends geometry_msgs/Twist at ``--rate`` Hz on a private
 domain (localhost only); this process receives them with each executor in turn
 and prints the median CPU time of its main thread per message (the executor's
 overhead plus the message's conversion, which is the same for both).
+
+Then LeanExecutor's idle wake-up: ``spin_once(0)`` with nothing to serve, over
+``--idle-nodes`` nodes of one process, each as a robot's node holds them (a parameter,
+hence rclpy's parameter services and event handler, three subscriptions, a timer):
+the CPU per wake-up, the median of ``--repeats`` batches (the wait set's own cost, paid
+on every wake-up of a lock-step frame).
 """
 
 from __future__ import annotations
@@ -78,11 +84,46 @@ def measure(kind: str, seconds: float, rate: float, env: dict) -> float:
     return per_msg * 1e6
 
 
+def idle_wakeup_us(n_nodes: int, repeats: int, domain_id: int, wakeups: int = 2000) -> float:
+    """CPU us per idle ``LeanExecutor.spin_once(0)`` over ``n_nodes`` nodes (module docstring)."""
+    import rclpy
+    from std_msgs.msg import String
+
+    from swarm_formation.nodes.executor import LeanExecutor
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    nodes = []
+    try:
+        for i in range(n_nodes):
+            node = rclpy.create_node(f"idle{i}", namespace=f"/bench_idle{i}", context=ctx)
+            node.declare_parameter("gain", 1.0)
+            for topic in ("a", "b", "c"):
+                node.create_subscription(String, topic, lambda m: None, 10)
+            node.create_timer(100.0, lambda: None)
+            nodes.append(node)
+        ex = LeanExecutor(nodes)
+        for _ in range(100):
+            ex.spin_once(0.0)
+        batches = []
+        for _ in range(repeats):
+            c0 = time.thread_time()
+            for _ in range(wakeups):
+                ex.spin_once(0.0)
+            batches.append((time.thread_time() - c0) / wakeups * 1e6)
+        return statistics.median(batches)
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--rate", type=float, default=1000.0)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--idle-nodes", default="2,16", help="node counts of the idle wake-up measure ('' : none)")
     args = ap.parse_args()
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(random.randint(150, 199)),
                PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
@@ -93,6 +134,9 @@ def main() -> int:
         print(f"{kind:>5}: median {statistics.median(results[kind]):6.0f} us CPU per message "
               f"(runs: {', '.join(f'{x:.0f}' for x in results[kind])})", flush=True)
     print(f"ratio rclpy / lean: {statistics.median(results['rclpy']) / statistics.median(results['lean']):.2f}")
+    for n in [int(x) for x in args.idle_nodes.split(",") if x.strip()]:
+        us = idle_wakeup_us(n, max(args.repeats, 5), int(env["ROS_DOMAIN_ID"]))
+        print(f"lean idle wake-up over {n} nodes: median {us:.1f} us CPU", flush=True)
     return 0
 
 
