@@ -52,6 +52,7 @@ EDGE_PURE = 0.03  # a pixel within this fraction of the inside colour is pure in
 EDGE_FLAT = 0.2  # an edge's blur ends where a pixel is within this fraction of pure inside or outside
 MAX_SHADE_SLOPE = 0.1  # a side's shading changes its colour by at most this fraction per pixel
 EDGE_BAND = (8, 16)  # pixels before and after an edge's first step searched for its ends
+RAMP_PX = EDGE_BAND[1] - 5  # a smeared step's length is followed this far (its outer reference stays in the band)
 SIDE_DEPTH = 10  # a side's profile starts this many pixels inside its run
 MAX_PITCH_DEG = 4.0  # a mount tilted more than this is not told apart from a wrong edge: dropped
 _MAX_PITCH_TAN = math.tan(math.radians(MAX_PITCH_DEG))
@@ -67,6 +68,7 @@ CHECK_SPAN = 0.6  # ... in the columns within this part of its half-width from i
 MIN_PARTIAL_PX = 8  # a robot seen from one side only needs this many columns (the edges' blur stays clear)
 _FIT_STEPS = np.arange(FIT_COLUMNS)
 _BAND = np.arange(-EDGE_BAND[0], EDGE_BAND[1] + 1)
+_RAMP = np.arange(RAMP_PX)
 _BAND_IN = np.arange(EDGE_BAND[0])[:, None]  # band rows before the edge's first step
 _BAND_OUT = np.arange(EDGE_BAND[0] + 1, EDGE_BAND[0] + EDGE_BAND[1] + 1)[:, None]  # and after it
 _LUMA = np.array([0.114, 0.587, 0.299], dtype=np.float32)  # BT.601 luma of a BGR pixel
@@ -618,10 +620,13 @@ def _edge_length(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: 
     step &= np.arange(1, k - 2)[:, None] >= start[None, :]
     found = step.any(axis=0)
     e = step.argmax(axis=0) + 1  # (n,) the first pixel of the edge's step
+    # How long the step goes on (a smeared edge: motion blur): its outer reference lies beyond it.
+    ramp = big[np.minimum(e[None, :] - 1 + _RAMP[:, None], len(big) - 1), cols[None, :]]
+    q_out = np.maximum(np.cumprod(ramp, axis=0).sum(axis=0) + 1, 4)
     idx = np.minimum(np.maximum(e[None, :] + _BAND[:, None], 0), k - 1)
     band = prof[idx, cols[None, :]].astype(np.float32)  # (B, n, 3), band[EDGE_BAND[0]] is pixel e
     i0 = EDGE_BAND[0]
-    g = _projected(band, band[i0 - 3], band[i0 + 4], marker, grey)  # coarse coverage, to find the window
+    g = _projected(band, band[i0 - 3], band[i0 + q_out, cols], marker, grey)  # coarse coverage: the window
     inner, outer = g[:i0], g[i0 + 1:]
     rows_in, rows_out = _BAND_IN, _BAND_OUT
     pure = np.where(inner >= 1.0 - EDGE_PURE, rows_in, -k).max(axis=0)
@@ -767,21 +772,31 @@ def _edge_length_loop(prof, start, seen, marker, grey, far, extrapolate, any_far
                 found = True
                 e = j + 1
                 break
+        # How long the step goes on: the coarse outer reference lies beyond it.
+        run = 0
+        for t in range(RAMP_PX):
+            j = min(e - 1 + t, k - 3)
+            dj = (abs(prof[j + 2, p, 0] - prof[j, p, 0]) + abs(prof[j + 2, p, 1] - prof[j, p, 1])
+                  + abs(prof[j + 2, p, 2] - prof[j, p, 2]))
+            if not dj > _K_STEP:
+                break
+            run += 1
+        qo = i0 + max(run + 1, 4)
         for r in range(nb):
             q = min(max(e + r - i0, 0), k - 1)
             for c in range(3):
                 band[r, c] = _F32(prof[q, p, c])
         mk = marker[p]
-        # Coarse coverage between band rows i0 - 3 and i0 + 4.
-        r0 = band[i0 - 3, 0] - band[i0 + 4, 0]
-        r1 = band[i0 - 3, 1] - band[i0 + 4, 1]
-        r2 = band[i0 - 3, 2] - band[i0 + 4, 2]
+        # Coarse coverage between band rows i0 - 3 and qo.
+        r0 = band[i0 - 3, 0] - band[qo, 0]
+        r1 = band[i0 - 3, 1] - band[qo, 1]
+        r2 = band[i0 - 3, 2] - band[qo, 2]
         along = (r0 * g0 + r1 * g1) + r2 * g2
         if not mk:
             along = _F32(0.0)
         s0, s1, s2 = r0 - along * g0, r1 - along * g1, r2 - along * g2
         norm = max((r0 * s0 + r1 * s1) + r2 * s2, _K_ONE)
-        cref = (band[i0 + 4, 0] * s0 + band[i0 + 4, 1] * s1) + band[i0 + 4, 2] * s2
+        cref = (band[qo, 0] * s0 + band[qo, 1] * s1) + band[qo, 2] * s2
         for r in range(nb):
             g[r] = (((band[r, 0] * s0 + band[r, 1] * s1) + band[r, 2] * s2) - cref) / norm
         pure, nearly = -k, -k
