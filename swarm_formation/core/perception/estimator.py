@@ -54,6 +54,8 @@ MAX_SHADE_SLOPE = 0.1  # a side's shading changes its colour by at most this fra
 EDGE_BAND = (8, 16)  # pixels before and after an edge's first step searched for its ends
 RAMP_PX = EDGE_BAND[1] - 5  # a smeared step's length is followed this far (its outer reference stays in the band)
 SIDE_DEPTH = 10  # a side's profile starts this many pixels inside its run
+SIDE_REACH = 3  # a marker's side edge starts at most this many pixels beyond its classified end
+WEAK_STEP, WEAK_STEP_MIN = 0.4, 12.0  # a weak side's step: this part of its contrast, at least these levels
 MAX_PITCH_DEG = 4.0  # a mount tilted more than this is not told apart from a wrong edge: dropped
 _MAX_PITCH_TAN = math.tan(math.radians(MAX_PITCH_DEG))
 TOUCH_PX = 3  # runs whose ends are at most this many columns apart touch: one may hide the other
@@ -218,10 +220,10 @@ class DepthEstimator:
         if groups:
             _, _, start, lo_g, hi_g = (np.array(v) for v in zip(*groups))
             cols = np.minimum(np.maximum(start[:, None] + _FIT_STEPS, lo_g[:, None]), hi_g[:, None])
-            marker = np.repeat([runs[g[0]].cls < self._n_markers for g in groups], FIT_COLUMNS)
+            col_cls = np.repeat([runs[g[0]].cls for g in groups], FIT_COLUMNS)
         else:
-            cols, marker = np.zeros((0, FIT_COLUMNS), dtype=np.int64), np.zeros(0, dtype=bool)
-        y_top, y_bot = self._measure(image, row, cls, runs, cols.ravel(), marker)
+            cols, col_cls = np.zeros((0, FIT_COLUMNS), dtype=np.int64), np.zeros(0, dtype=np.int64)
+        y_top, y_bot = self._measure(image, row, cls, runs, cols.ravel(), col_cls)
         # Per run and kind: (canvas column, near-side optical depth Z (m), or NaN).
         depths: list[dict[str, tuple[float, float]]] = [{} for _ in runs]
         if groups:
@@ -304,15 +306,17 @@ class DepthEstimator:
                     touch_left.tolist(), touch_right.tolist())]
 
     def _measure(self, image: np.ndarray, row: np.ndarray, cls: np.ndarray, runs: list[_Run], cols: np.ndarray,
-                 marker: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                 col_cls: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Every edge of the frame in one pass: the runs' sides on the horizon row (set in ``runs``) and
         the top and bottom (canvas rows, NaN where not seen) of the object in each of ``cols``.
 
         A side's profile runs outwards along the horizon row from SIDE_DEPTH pixels inside its run
         (or its middle); a column's two run up and down from the horizon row. Above the horizon the
         background is the far wall, on the horizon row the far floor and wall; below it, the floor
-        at the object's foot.
+        at the object's foot. A marker's edge is sought near where its class ends in the profile
+        (:meth:`_edges`).
         """
+        marker = col_cls < self._n_markers
         grey = _grey_axis(row, cls)
         width = len(cls)
         a = np.array([r.first for r in runs])
@@ -338,7 +342,10 @@ class DepthEstimator:
         is_marker = np.concatenate((np.tile(cls[a] < self._n_markers, 2), marker, marker))
         far = np.concatenate((np.ones(2 * m + n, dtype=bool), np.zeros(n, dtype=bool)))
         side = np.concatenate((np.ones(2 * m, dtype=bool), np.zeros(2 * n, dtype=bool)))
-        length = _edge_length_fast(prof, start, seen, is_marker, grey, far=far, extrapolate=side)
+        # Where each marker's class ends in its profiles: the sides' from the runs, the columns' classified here.
+        ends = np.concatenate((np.where(np.tile(cls[a] < self._n_markers, 2), np.tile(depth, 2), -1),
+                               self._class_ends(prof[:, 2 * m:], np.tile(col_cls, 2))))
+        length = self._edges(prof, start, seen, is_marker, grey, far, side, ends)
         # A column whose object does not cover all the rows the runs were classified on (a far object
         # whose edge reaches the horizon under a tilted mount) has no edges to measure from there.
         rows = src[self._rows[[0, -1]]].take(src_cols, axis=1).astype(np.int16)
@@ -350,6 +357,53 @@ class DepthEstimator:
         for run, ul, ur in zip(runs, u_left.tolist(), u_right.tolist()):
             run.u_left, run.u_right = ul, ur
         return r0 + 0.5 - length[2 * m:2 * m + n], r0 - 0.5 + length[2 * m + n:]
+
+    def _class_ends(self, prof: np.ndarray, col_cls: np.ndarray) -> np.ndarray:
+        """Per column profile (K, n, 3) of a marker of class ``col_cls`` (n,): the last index before two
+        pixels in a row of another class (-1 for other objects' profiles, K where its class never ends)."""
+        out = np.full(prof.shape[1], -1, dtype=np.int64)
+        mk = np.flatnonzero(col_cls < self._n_markers)
+        if len(mk):
+            q = (prof[:, mk] // HORIZON_ROWS).astype(np.int32) >> 3
+            other = self._table[(q[..., 0] << 10) | (q[..., 1] << 5) | q[..., 2]] != col_cls[mk][None, :]
+            gone = other[1:-1] & other[2:]  # row i + 1 and i + 2 of another class
+            out[mk] = np.where(gone.any(axis=0), gone.argmax(axis=0), len(prof))
+        return out
+
+    @staticmethod
+    def _edges(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: np.ndarray, grey: np.ndarray,
+               far: np.ndarray, side: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """:func:`_edge_length` of every profile; a marker's edge starting within SIDE_REACH of ``ends``.
+
+        A step farther out is another object's: a shadowed or dim marker in front of a dark obstacle has a
+        weaker step than the obstacle's own far side or top. Not found there, the edge is sought again
+        with a step of WEAK_STEP of the contrast across its class's end; a column's then without the
+        reach (its top or bottom beyond where the class ends: a marker darkened towards its edge), a
+        side's keeps its classified end.
+        """
+        k = len(prof)
+        limited = ends >= 0
+        last = np.where(limited, ends + SIDE_REACH, k)
+        step = np.full(len(ends), EDGE_CONTRAST * HORIZON_ROWS, dtype=np.float32)
+        length = _edge_length_fast(prof, start, seen, marker, grey, far=far, extrapolate=side, last=last, step=step)
+        weak = np.flatnonzero(limited & np.isnan(length) & (ends < k - SIDE_REACH - 1))
+        if len(weak):
+            at = ends[weak]
+            across = np.abs(prof[at + SIDE_REACH + 1, weak].astype(np.int32)
+                            - prof[np.maximum(at - 2, 0), weak]).sum(axis=1)
+            low = np.maximum(WEAK_STEP * across, WEAK_STEP_MIN * HORIZON_ROWS).astype(np.float32)
+            keep = low < step[weak]
+            weak, low = weak[keep], low[keep]
+        if len(weak):
+            length[weak] = _edge_length_fast(np.ascontiguousarray(prof[:, weak]), start[weak], seen[weak],
+                                             marker[weak], grey, far=far[weak], extrapolate=side[weak],
+                                             last=last[weak], step=low)
+        lost = np.flatnonzero(limited & np.isnan(length) & ~side)
+        if len(lost):
+            length[lost] = _edge_length_fast(np.ascontiguousarray(prof[:, lost]), start[lost], seen[lost],
+                                             marker[lost], grey, far=far[lost], extrapolate=side[lost],
+                                             last=np.full(len(lost), k, dtype=np.int64), step=step[lost])
+        return length
 
     def _resolve_occlusions(self, runs: list[_Run], depths: list[dict[str, tuple[float, float]]]) -> None:
         """Where two runs touch, the nearer object's side is free and the farther one's hidden."""
@@ -588,7 +642,8 @@ def _profiles(src: np.ndarray, src_cols: np.ndarray, side: np.ndarray, r0: int) 
 
 
 def _edge_length(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: np.ndarray,
-                 grey: np.ndarray, *, far: np.ndarray, extrapolate: np.ndarray) -> np.ndarray:
+                 grey: np.ndarray, *, far: np.ndarray, extrapolate: np.ndarray, last: np.ndarray,
+                 step: np.ndarray) -> np.ndarray:
     """Per profile: how far its object covers it, in pixels, to a fraction of a pixel.
 
     ``prof`` (K, n, 3) runs outwards, from inside an object (index 0, covered) across its edge;
@@ -615,14 +670,19 @@ def _edge_length(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: 
     cols = np.arange(n)
     diff = np.abs(prof[2:] - prof[:-2])
     d = diff[:, :, 0] + diff[:, :, 1] + diff[:, :, 2]  # (K - 2, n): the step across index j + 1
-    big = d > EDGE_CONTRAST * HORIZON_ROWS
-    step = big[:-1] & big[1:]  # two in a row: not a noise spike
-    step &= np.arange(1, k - 2)[:, None] >= start[None, :]
-    found = step.any(axis=0)
-    e = step.argmax(axis=0) + 1  # (n,) the first pixel of the edge's step
-    # How long the step goes on (a smeared edge: motion blur): its outer reference lies beyond it.
-    ramp = big[np.minimum(e[None, :] - 1 + _RAMP[:, None], len(big) - 1), cols[None, :]]
-    q_out = np.maximum(np.cumprod(ramp, axis=0).sum(axis=0) + 1, 4)
+    big = d > step[None, :]
+    first = big[:-1] & big[1:]  # two in a row: not a noise spike
+    at = np.arange(1, k - 2)[:, None]
+    first &= (at >= start[None, :]) & (at <= last[None, :])
+    found = first.any(axis=0)
+    e = first.argmax(axis=0) + 1  # (n,) the first pixel of the edge's step
+    # How long the step goes on (a smeared edge: motion blur) in the direction it began (not an edge of
+    # another object just beyond): its outer reference lies beyond it.
+    at = np.minimum(e[None, :] - 1 + _RAMP[:, None], len(big) - 1)
+    turn = (prof[at + 2, cols[None, :]] - prof[at, cols[None, :]]).astype(np.int64)  # (R, n, 3)
+    dot = (turn * turn[:1]).sum(axis=2)
+    same = (dot > 0) & (4 * dot * dot > (turn * turn).sum(axis=2) * (turn[:1] * turn[:1]).sum(axis=2))
+    q_out = np.maximum(np.cumprod(big[at, cols[None, :]] & same, axis=0).sum(axis=0) + 1, 4)
     idx = np.minimum(np.maximum(e[None, :] + _BAND[:, None], 0), k - 1)
     band = prof[idx, cols[None, :]].astype(np.float32)  # (B, n, 3), band[EDGE_BAND[0]] is pixel e
     i0 = EDGE_BAND[0]
@@ -640,12 +700,12 @@ def _edge_length(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: 
     j_a = a - i0
     in_a, in_b, out_a, out_b = band[a, cols], band[a - 1, cols], band[b, cols], band[b + 1, cols]
     # Two references of one side that differ (another object or edge right there): the nearer alone.
-    split_in = np.abs(in_a - in_b).sum(axis=1) > EDGE_CONTRAST * HORIZON_ROWS
-    split_out = np.abs(out_a - out_b).sum(axis=1) > EDGE_CONTRAST * HORIZON_ROWS
+    split_in = np.abs(in_a - in_b).sum(axis=1) > step
+    split_out = np.abs(out_a - out_b).sum(axis=1) > step
     inside = np.where(split_in[:, None], in_a, 0.5 * (in_a + in_b))
     outside = np.where(split_out[:, None], out_a, 0.5 * (out_a + out_b))
     span = inside - outside
-    ok &= np.abs(span).sum(axis=1) > EDGE_CONTRAST * HORIZON_ROWS  # an edge of some contrast
+    ok &= np.abs(span).sum(axis=1) > step  # an edge of some contrast
     # Each window pixel's coverage is linear in its colour: h = pixel . v - c.
     v = _direction(span, marker, grey)
     v /= _norm(span, v)[:, None]
@@ -749,7 +809,7 @@ _K_DY_MIN, _K_EPS_W, _K_EPS_UNIT = _F32(1e-3), _F32(1e-12), _F32(1e-6)
 _K_X = (_F32(-1.5), _F32(-0.5), _F32(0.5), _F32(1.5))
 
 
-def _edge_length_loop(prof, start, seen, marker, grey, far, extrapolate, any_far_marker,
+def _edge_length_loop(prof, start, seen, marker, grey, far, extrapolate, last, step, any_far_marker,
                       any_extrapolate):  # pragma: no cover - compiled; the same as _edge_length
     k, n = prof.shape[0], prof.shape[1]
     nb = EDGE_BAND[0] + EDGE_BAND[1] + 1
@@ -768,17 +828,26 @@ def _edge_length_loop(prof, start, seen, marker, grey, far, extrapolate, any_far
                   + abs(prof[j + 2, p, 2] - prof[j, p, 2]))
             d1 = (abs(prof[j + 3, p, 0] - prof[j + 1, p, 0]) + abs(prof[j + 3, p, 1] - prof[j + 1, p, 1])
                   + abs(prof[j + 3, p, 2] - prof[j + 1, p, 2]))
-            if d0 > _K_STEP and d1 > _K_STEP and j + 1 >= start[p]:
+            if j + 1 > last[p]:
+                break
+            if d0 > step[p] and d1 > step[p] and j + 1 >= start[p]:
                 found = True
                 e = j + 1
                 break
-        # How long the step goes on: the coarse outer reference lies beyond it.
+        # How long the step goes on in the direction it began: the coarse outer reference lies beyond it.
         run = 0
+        j0 = min(e - 1, k - 3)
+        f0 = np.int64(prof[j0 + 2, p, 0]) - np.int64(prof[j0, p, 0])
+        f1 = np.int64(prof[j0 + 2, p, 1]) - np.int64(prof[j0, p, 1])
+        f2 = np.int64(prof[j0 + 2, p, 2]) - np.int64(prof[j0, p, 2])
         for t in range(RAMP_PX):
             j = min(e - 1 + t, k - 3)
-            dj = (abs(prof[j + 2, p, 0] - prof[j, p, 0]) + abs(prof[j + 2, p, 1] - prof[j, p, 1])
-                  + abs(prof[j + 2, p, 2] - prof[j, p, 2]))
-            if not dj > _K_STEP:
+            t0 = np.int64(prof[j + 2, p, 0]) - np.int64(prof[j, p, 0])
+            t1 = np.int64(prof[j + 2, p, 1]) - np.int64(prof[j, p, 1])
+            t2 = np.int64(prof[j + 2, p, 2]) - np.int64(prof[j, p, 2])
+            dot = t0 * f0 + t1 * f1 + t2 * f2
+            if not ((abs(t0) + abs(t1)) + abs(t2) > step[p] and dot > 0
+                    and 4 * dot * dot > (t0 * t0 + t1 * t1 + t2 * t2) * (f0 * f0 + f1 * f1 + f2 * f2)):
                 break
             run += 1
         qo = i0 + max(run + 1, 4)
@@ -820,9 +889,9 @@ def _edge_length_loop(prof, start, seen, marker, grey, far, extrapolate, any_far
         j_a = a - i0
         # References: the two pixels before the window, the two after it (the nearer alone if they differ).
         split_in = ((abs(band[a, 0] - band[a - 1, 0]) + abs(band[a, 1] - band[a - 1, 1]))
-                    + abs(band[a, 2] - band[a - 1, 2])) > _K_STEP
+                    + abs(band[a, 2] - band[a - 1, 2])) > step[p]
         split_out = ((abs(band[b, 0] - band[b + 1, 0]) + abs(band[b, 1] - band[b + 1, 1]))
-                     + abs(band[b, 2] - band[b + 1, 2])) > _K_STEP
+                     + abs(band[b, 2] - band[b + 1, 2])) > step[p]
         if split_in:
             in0, in1, in2 = band[a, 0], band[a, 1], band[a, 2]
         else:
@@ -836,7 +905,7 @@ def _edge_length_loop(prof, start, seen, marker, grey, far, extrapolate, any_far
             o1 = _K_HALF * (band[b, 1] + band[b + 1, 1])
             o2 = _K_HALF * (band[b, 2] + band[b + 1, 2])
         sp0, sp1, sp2 = in0 - o0, in1 - o1, in2 - o2
-        if not ((abs(sp0) + abs(sp1)) + abs(sp2)) > _K_STEP:
+        if not ((abs(sp0) + abs(sp1)) + abs(sp2)) > step[p]:
             ok = False
         along = (sp0 * g0 + sp1 * g1) + sp2 * g2
         if not mk:
@@ -994,11 +1063,12 @@ def _profiles_fast(src: np.ndarray, src_cols: np.ndarray, side: np.ndarray, r0: 
 
 
 def _edge_length_fast(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: np.ndarray,
-                      grey: np.ndarray, *, far: np.ndarray, extrapolate: np.ndarray) -> np.ndarray:
+                      grey: np.ndarray, *, far: np.ndarray, extrapolate: np.ndarray, last: np.ndarray,
+                      step: np.ndarray) -> np.ndarray:
     """:func:`_edge_length` by the compiled loop where numba is installed (the same numbers)."""
     if _edge_length_compiled is None:
-        return _edge_length(prof, start, seen, marker, grey, far=far, extrapolate=extrapolate)
+        return _edge_length(prof, start, seen, marker, grey, far=far, extrapolate=extrapolate, last=last, step=step)
     return _edge_length_compiled(np.ascontiguousarray(prof), start.astype(np.int64), seen.astype(np.int64),
                                  marker.astype(np.bool_), grey.astype(np.float32), far.astype(np.bool_),
-                                 extrapolate.astype(np.bool_), bool(far.any() and marker.any()),
-                                 bool(extrapolate.any()))
+                                 extrapolate.astype(np.bool_), last.astype(np.int64), step.astype(np.float32),
+                                 bool(far.any() and marker.any()), bool(extrapolate.any()))

@@ -53,10 +53,11 @@ def _compare(estimator, image, reference, pan: float = 0.0) -> int:
     calls = []
     edge_length_fast = est_mod._edge_length_fast
 
-    def spy(prof, start, seen, marker, grey, *, far, extrapolate):
-        out = edge_length_fast(prof, start, seen, marker, grey, far=far, extrapolate=extrapolate)
+    def spy(prof, start, seen, marker, grey, *, far, extrapolate, last, step):
+        out = edge_length_fast(prof, start, seen, marker, grey, far=far, extrapolate=extrapolate, last=last,
+                               step=step)
         calls.append((out.copy(), est_mod._edge_length(prof, start, seen, marker, grey, far=far,
-                                                       extrapolate=extrapolate)))
+                                                       extrapolate=extrapolate, last=last, step=step)))
         return out
 
     reference(True)
