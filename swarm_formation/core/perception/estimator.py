@@ -370,8 +370,7 @@ class DepthEstimator:
             out[mk] = np.where(gone.any(axis=0), gone.argmax(axis=0), len(prof))
         return out
 
-    @staticmethod
-    def _edges(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: np.ndarray, grey: np.ndarray,
+    def _edges(self, prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: np.ndarray, grey: np.ndarray,
                far: np.ndarray, side: np.ndarray, ends: np.ndarray) -> np.ndarray:
         """:func:`_edge_length` of every profile; a marker's edge starting within SIDE_REACH of ``ends``.
 
@@ -389,10 +388,14 @@ class DepthEstimator:
         weak = np.flatnonzero(limited & np.isnan(length) & (ends < k - SIDE_REACH - 1))
         if len(weak):
             at = ends[weak]
-            across = np.abs(prof[at + SIDE_REACH + 1, weak].astype(np.int32)
-                            - prof[np.maximum(at - 2, 0), weak]).sum(axis=1)
+            beyond = prof[at + SIDE_REACH + 1, weak]
+            across = np.abs(beyond.astype(np.int32) - prof[np.maximum(at - 2, 0), weak]).sum(axis=1)
             low = np.maximum(WEAK_STEP * across, WEAK_STEP_MIN * HORIZON_ROWS).astype(np.float32)
-            keep = low < step[weak]
+            # Not against another marker: two markers' colours meet in JPEG's coarse chroma, a step too
+            # blurred to place (the side keeps its classified end).
+            q = (beyond // HORIZON_ROWS).astype(np.int32) >> 3
+            beyond_cls = self._table[(q[:, 0] << 10) | (q[:, 1] << 5) | q[:, 2]]
+            keep = (low < step[weak]) & ((beyond_cls < 0) | (beyond_cls >= self._n_markers))
             weak, low = weak[keep], low[keep]
         if len(weak):
             length[weak] = _edge_length_fast(np.ascontiguousarray(prof[:, weak]), start[weak], seen[weak],

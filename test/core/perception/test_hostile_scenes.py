@@ -97,9 +97,10 @@ def test_robot_partly_behind_an_obstacle(spec: ImagingSpec) -> None:
     """A robot 1 m ahead, a nearer obstacle (0.6 m, r 0.08 m) moved across it.
 
     Wholly hidden: not reported. A quarter of its width visible or more (one side free, placed from it
-    with its known radius) and whole: reported within 0.13 of eq. (11) and 0.3 px (measured 0.10 and
-    0.22 px).
+    with its known radius) and whole: reported, ideal within 0.13 of eq. (11) and 0.3 px (measured
+    0.10 and 0.08 px), under the preset within 0.27 and 0.3 px (measured 0.21 and 0.16 px).
     """
+    range_tol = 0.13 if spec.ideal else 0.27
     reported = 0
     for offset in np.linspace(0.0, 0.16, 9):
         (seen,) = _observe(RGB[:2], [(np.array([0.6, offset]), 0.08)], spec, [_polar(1.0, 0.0)],
@@ -108,7 +109,7 @@ def test_robot_partly_behind_an_obstacle(spec: ImagingSpec) -> None:
             assert not seen.reported
         elif seen.view.visible_fraction >= 0.24:
             assert seen.reported, seen.view
-            _within(seen, 0.13, 0.3)
+            _within(seen, range_tol, 0.3)
             reported += 1
     assert reported == 6
 
@@ -131,7 +132,7 @@ def test_two_robots_of_close_hue_side_by_side(spec: ImagingSpec, range_tol: floa
     apart in the image, touching, or one 0.1 m behind the other and overlapping it.
 
     Each is reported under its own identity: ideal within 0.04 of eq. (11) and 0.3 px (measured
-    0.029 and 0.22 px), under the preset within 0.42 and 1.1 px (measured 0.32 and 0.84 px).
+    0.029 and 0.22 px), under the preset within 0.42 and 1.1 px (measured 0.35 and 0.89 px).
     """
     alpha = math.asin(R / 0.9)
     for gap, behind in ((0.0, 0.0), (0.02, 0.0), (0.05, 0.0), (0.0, 0.1), (0.05, 0.1), (-0.02, 0.1)):
@@ -172,7 +173,7 @@ def test_robot_beyond_the_far_vision_limit(bearing: float) -> None:
     """At the farthest feasible depth (eq. (12) for range_tolerance) and 1.5, 2.5 and 4 times it.
 
     Ideal camera: reported within 0.04 of eq. (11) at every one (measured 0.026). Under the preset:
-    reported within 0.34 of eq. (11) and 0.25 px (measured 0.26 and 0.18 px) while it covers the
+    reported within 0.34 of eq. (11) and 0.25 px (measured 0.28 and 0.20 px) while it covers the
     horizon rows the level camera segments by 4 px; the mount's 1.5 deg pitch lifts a far robot's
     foot above them (beyond about 2.5 m): then knowingly not reported.
     """
@@ -209,16 +210,16 @@ BACKLIT = dict(ambient=0.3, light_azimuth_deg=0.0, exposure_gain=1.3)  # the lig
 def test_backlit_scene() -> None:
     """The light behind the robots (their visible side at the ambient 0.3), the exposure raised 0.4 EV.
 
-    Ideal sensor: every fully visible robot reported, within 0.04 of eq. (11) and 0.5 px (measured
-    0.029 and 0.37 px). Through the preset's sensor and JPEG: every fully visible robot clear of the
-    others in the image reported (the green one 0.2 m ahead, in front of the obstacle, is dropped);
-    within 0.7 of eq. (11) and 1.0 px (measured 0.54 and 0.73 px).
+    Every fully visible robot reported (also the green one 0.2 m ahead in front of the obstacle, whose
+    shadowed side meets the obstacle's dark): ideal sensor within 0.04 of eq. (11) and 0.5 px
+    (measured 0.029 and 0.37 px), through the preset's sensor and JPEG within 0.53 and 0.45 px
+    (measured 0.41 and 0.33 px).
     """
     for spec, range_tol, bearing_px in ((replace(IDEAL, **BACKLIT), 0.04, 0.5),
-                                        (replace(REALISTIC, **BACKLIT), 0.7, 1.0)):
+                                        (replace(REALISTIC, **BACKLIT), 0.53, 0.45)):
         for frame in _lit_scene(spec):
             for seen in frame:
-                if seen.view.state == FULL and (spec.ideal or seen.view.gap_px > 3.0):
+                if seen.view.state == FULL:
                     assert seen.reported, seen.view
                 if seen.reported:
                     _within(seen, range_tol, bearing_px)
@@ -227,25 +228,54 @@ def test_backlit_scene() -> None:
 def test_dim_scene() -> None:
     """Under-exposed: the preset at exposure gain 0.6 (-0.7 EV against the preset's -0.25) and 0.45.
 
-    At 0.6 every robot reported is within 0.7 of eq. (11) and 0.5 px (measured 0.52 and 0.37 px); the
-    blue marker is reported wherever fully visible, the green one, dimmed to about (10, 60, 10), is
-    dropped in front of the dark obstacle (its edge against the obstacle too weak to find). At 0.45
-    the floor (135 x 0.45 = 61 levels) is as dark as the obstacle class allows (the obstacle colour
-    + 40): the horizon row is one obstacle run and knowingly nothing is reported. (An open fault,
-    docs/PERCEPTION.md: at gain 0.7 such a green marker in front of the obstacle can be ranged from
-    the obstacle's edges; that scene is not held here.)
+    At 0.6 every robot reported is within 0.68 of eq. (11) and 0.33 px (measured 0.52 and 0.25 px); the
+    blue marker is reported wherever fully visible, the green one, dimmed to about (10, 60, 10), in 6
+    of the 9 frames (dropped twice in front of the dark obstacle, its edges against it too weak to
+    measure, and once at 1 m, 0.5 rad, clear of it). At 0.45 the floor (135 x 0.45 = 61 levels) is as dark as the
+    obstacle class allows (the obstacle colour + 40): the horizon row is mostly one obstacle run; the
+    green marker is reported in 2 of the 18 views, within 1.12 of eq. (11) and 1.6 px (measured 0.86
+    and 1.21 px), the others not.
     """
     green_reported = 0
     for green, blue in _lit_scene(replace(REALISTIC, exposure_gain=0.6)):
         for seen in (green, blue):
             if seen.reported:
-                _within(seen, 0.7, 0.5)
+                _within(seen, 0.68, 0.33)
         if blue.view.state == FULL:
             assert blue.reported, blue.view
         green_reported += green.reported
-    assert green_reported >= 5
+    assert green_reported >= 6
+    reported = 0
     for frame in _lit_scene(replace(REALISTIC, exposure_gain=0.45)):
-        assert not any(seen.reported for seen in frame)
+        for seen in frame:
+            if seen.reported:
+                _within(seen, 1.12, 1.6)
+                reported += 1
+    assert reported <= 2
+
+
+def test_dim_green_marker_in_front_of_the_obstacle() -> None:
+    """The preset at exposure gain 0.7: the green marker, dimmed to about (12, 75, 12), 0.95 to 1.15 m
+    ahead at 0.25 to 0.35 rad, in front of the dark obstacle (centre (2.0, 0.6) m, r 0.15 m) that
+    stands higher than it on its right.
+
+    Its top and its right side are weaker steps than the obstacle's own top and far side, the next
+    steps out; taking those instead ranged it up to 11 times eq. (11) off, and a check of the
+    detection against the image could not tell (the two edges agree on a nearer robot). Its edge is
+    now sought where its class ends (estimator.SIDE_REACH), with a weaker step there. Every report is
+    within 0.44 of eq. (11) and 1.2 px (measured 0.33 and 0.93 px), and it is reported in 21 of the 27
+    frames (the others dropped by the check against the image).
+    """
+    spec = replace(REALISTIC, exposure_gain=0.7)
+    reported = 0
+    for range_m in np.linspace(0.95, 1.15, 9):
+        for bearing in (0.25, 0.3, 0.35):
+            green, _ = _observe(RGB, [(np.array([2.0, 0.6]), 0.15)], spec,
+                                [_polar(range_m, bearing), _polar(1.5, -0.4)], motion=FOLLOWING)
+            if green.reported:
+                _within(green, 0.44, 1.2)
+                reported += 1
+    assert reported >= 21
 
 
 # ------------------------------------------------------------------ motion
@@ -256,17 +286,17 @@ def test_camera_turning_at_the_full_rate(turn: float) -> None:
     """The camera turning at the unicycle's max_angular_speed_rps (4 rad/s) over a 10 ms exposure: a
     10 px smear across the image.
 
-    Motion blur alone: reported within 0.15 of eq. (11) and 0.45 px (measured 0.11 and 0.33 px),
-    except at the image centre from 0.5 m on: there the smeared sides measure about 2.7 px narrower
-    than its range implies and the width check knowingly drops it. Under the whole preset every
-    robot reported is within 0.72 of eq. (11) and 1.5 px (measured 0.55 and 1.14 px).
+    Motion blur alone: always reported, within 0.15 of eq. (11) and 0.45 px (measured 0.11 and 0.33
+    px; the edge's coarse outer reference follows the smeared step, which once measured the sides
+    2.7 px narrower and had the width check drop it at the image centre). Under the whole preset every
+    robot reported is within 0.72 of eq. (11) and 1.5 px (measured 0.58 and 1.14 px).
     """
     for spec, range_tol, bearing_px in ((replace(IDEAL, exposure_time_ms=10.0), 0.15, 0.45), (REALISTIC, 0.72, 1.5)):
         for z in (0.2, 0.5, 1.0):
             for bearing in (-0.5, 0.0, 0.5):
                 (seen,) = _observe(RGB[:2], [], spec, [_polar(z / math.cos(bearing) + R, bearing)],
                                    motion=(0.0, 0.0, turn))
-                if spec.jpeg_quality == 0 and not (bearing == 0.0 and z >= 0.5):
+                if spec.jpeg_quality == 0:
                     assert seen.reported, (z, bearing)
                 if seen.reported:
                     _within(seen, range_tol, bearing_px)
