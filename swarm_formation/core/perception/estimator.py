@@ -12,7 +12,8 @@ Method (docs/PERCEPTION.md has the full story):
 2. The silhouette of a cylinder seen by a level camera is bounded by two vertical
    lines (its tangent planes). Their sub-pixel columns come from the fractional
    coverage of the edge pixels; the centre's bearing is the mean of the two
-   tangent bearings.
+   tangent bearings. A marker's edge is sought where its colour class ends (a
+   dark obstacle behind a shadowed marker has the stronger step farther out).
 3. In the column of the centre bearing, the object's image height ``h`` (sub-pixel,
    from the coverage of its top and bottom pixels) gives the optical depth of the
    cylinder's near side ``Z = a_y H / h``; the range to the centre is

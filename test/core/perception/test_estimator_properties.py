@@ -24,12 +24,11 @@ bound of the truth (otherwise the object must be dropped):
   columns and of the image border by BORDER_PX, covering the horizon rows the level camera
   segments by HORIZON_COVER_PX (a tilted mount lifts a far robot's foot above them), is reported.
 
-The bounds are about 1.3 times the worst the estimator gives over 1,260 such scenes (these 60 and
-two other draws, of 400 and 800): MEASURED_WORST holds them (an obstacle's, below the 3 times eq. (11) the
-test allowed then). Those draws also hold four scenes outside them,
-open faults docs/PERCEPTION.md names: a robot in front of another body 5.9 times eq. (11) and
-2.2 px off, a robot cut by the image side 5.0 px off in bearing, one 95 % visible beside a nearer
-body 3.7 px off, and an obstacle 10 times eq. (11) off, merged with no other.
+The bounds are about 1.3 times the worst the estimator gives over 460 such scenes (these 60 and a
+draw of 400 more, derandomised in a function of its own): MEASURED_WORST holds them (merged
+obstacles: none off in that draw, the bound kept from an earlier draw's 1.91). That draw also holds
+two scenes outside them, open faults docs/PERCEPTION.md names: a robot seen in part (beside a nearer
+body) 3.3 times eq. (11) off, and a robot shown whole and clear that is not reported.
 """
 
 from __future__ import annotations
@@ -60,13 +59,13 @@ FAULTS = [("blur_sigma_px",), ("exposure_time_ms",), ("ambient", "light_azimuth_
           ("pitch_deg", "roll_deg"), ("floor_texture",), ("wall_clutter",)]
 DISTORTIONS = [None, (-0.25, 0.08, 0.001, -0.001, 0.0), (-0.08, 0.0, 0.0, 0.0, 0.0), (0.05, 0.0, 0.0, 0.0, 0.0)]
 # The worst errors measured (range in eq. (11) units, bearing in px) that the bounds below rest on.
-MEASURED_WORST = {"whole range": 1.67, "whole bearing": 1.20, "partial range": 1.84, "partial bearing": 2.14,
-                  "obstacle": 2.96, "merged": 1.91}
-ROBOT_BOUND = 2.2  # times eq. (11)
-BEARING_BOUND_PX = 1.6
-ROBOT_PARTIAL_BOUND = 2.4
-BEARING_PARTIAL_BOUND_PX = 2.8
-OBSTACLE_BOUND = 3.9
+MEASURED_WORST = {"whole range": 0.61, "whole bearing": 0.75, "partial range": 2.28, "partial bearing": 0.64,
+                  "obstacle": 1.99, "merged": 1.91}
+ROBOT_BOUND = 0.8  # times eq. (11)
+BEARING_BOUND_PX = 1.0
+ROBOT_PARTIAL_BOUND = 3.0
+BEARING_PARTIAL_BOUND_PX = 0.85
+OBSTACLE_BOUND = 2.6
 MERGED_BOUND = 2.5
 TOUCH_PX = 3.0  # the estimator's runs this close may hide each other (estimator.TOUCH_PX)
 BORDER_PX = 2.0  # an edge needs pixels beyond it
