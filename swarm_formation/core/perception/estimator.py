@@ -362,6 +362,9 @@ class DepthEstimator:
     def _class_ends(self, prof: np.ndarray, col_cls: np.ndarray) -> np.ndarray:
         """Per column profile (K, n, 3) of a marker of class ``col_cls`` (n,): the last index before two
         pixels in a row of another class (-1 for other objects' profiles, K where its class never ends)."""
+        if _class_ends_compiled is not None:  # the same ends, by a compiled loop that stops at each end
+            return _class_ends_compiled(np.ascontiguousarray(prof), self._table, col_cls.astype(np.int64),
+                                        self._n_markers)
         out = np.full(prof.shape[1], -1, dtype=np.int64)
         mk = np.flatnonzero(col_cls < self._n_markers)
         if len(mk):
@@ -1041,6 +1044,27 @@ def _run_table_loop(cls):  # pragma: no cover - compiled; the same as _run_table
     return first, last, left, right, touch_left, touch_right
 
 
+def _class_ends_loop(prof, table, col_cls, n_markers):  # pragma: no cover - compiled; DepthEstimator._class_ends
+    k, n = prof.shape[0], prof.shape[1]
+    out = np.full(n, -1, np.int64)
+    for p in range(n):
+        c = col_cls[p]
+        if c >= n_markers:
+            continue
+        end = k
+        for i in range(k - 2):
+            gone = True
+            for r in (i + 1, i + 2):
+                q0, q1, q2 = prof[r, p, 0] // HORIZON_ROWS, prof[r, p, 1] // HORIZON_ROWS, prof[r, p, 2] // HORIZON_ROWS
+                if table[((q0 >> 3) << 10) | ((q1 >> 3) << 5) | (q2 >> 3)] == c:
+                    gone = False
+            if gone:
+                end = i
+                break
+        out[p] = end
+    return out
+
+
 def _background_mean_loop(row, cls):  # pragma: no cover - compiled; the mean of _grey_axis
     count = 0
     total = np.zeros(3, np.float64)
@@ -1057,6 +1081,7 @@ _profiles_compiled = compiled(_profiles_loop)
 _classify_compiled = compiled(_classify_loop)
 _run_table_compiled = compiled(_run_table_loop)
 _background_mean_compiled = compiled(_background_mean_loop)
+_class_ends_compiled = compiled(_class_ends_loop)
 
 
 def _profiles_fast(src: np.ndarray, src_cols: np.ndarray, side: np.ndarray, r0: int) -> np.ndarray:

@@ -30,8 +30,9 @@ import bench_perception as bench  # noqa: E402
 
 REALISTIC = ImagingSpec(**PRESETS["realistic"])
 TOL_M = 1e-6
+# The estimator's compiled loops (None: its numpy code runs).
 COMPILED = ("_edge_length_compiled", "_profiles_compiled", "_classify_compiled", "_run_table_compiled",
-            "_background_mean_compiled")  # the estimator's compiled loops (None: its numpy code runs)
+            "_background_mean_compiled", "_class_ends_compiled")
 
 
 @pytest.fixture
