@@ -55,8 +55,8 @@ MAX_SHADE_SLOPE = 0.1  # a side's shading changes its colour by at most this fra
 EDGE_BAND = (8, 16)  # pixels before and after an edge's first step searched for its ends
 RAMP_PX = EDGE_BAND[1] - 5  # a smeared step's length is followed this far (its outer reference stays in the band)
 SIDE_DEPTH = 10  # a side's profile starts this many pixels inside its run
-SIDE_REACH = 3  # a marker's side edge starts at most this many pixels beyond its classified end
-WEAK_STEP, WEAK_STEP_MIN = 0.4, 12.0  # a weak side's step: this part of its contrast, at least these levels
+SIDE_REACH = 3  # a marker's edge starts at most this many pixels beyond where its class ends
+WEAK_STEP, WEAK_STEP_MIN = 0.4, 12.0  # a weak edge's step: this part of its contrast, at least these levels
 MAX_PITCH_DEG = 4.0  # a mount tilted more than this is not told apart from a wrong edge: dropped
 _MAX_PITCH_TAN = math.tan(math.radians(MAX_PITCH_DEG))
 TOUCH_PX = 3  # runs whose ends are at most this many columns apart touch: one may hide the other
@@ -654,13 +654,16 @@ def _edge_length(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: 
     """Per profile: how far its object covers it, in pixels, to a fraction of a pixel.
 
     ``prof`` (K, n, 3) runs outwards, from inside an object (index 0, covered) across its edge;
-    the edge's first step is sought from index ``start`` (n,) on, up to ``seen`` (n,), the last
-    index the image shows. The edge is blurred (optics, motion, resampling, compression): its
-    window runs from after the last pure inside pixel before the step to before the first pure
-    outside one after it (or a nearly pure one, where noise hides every pure one). Each window
-    pixel is a mix of the inside colour (the two pixels before the window) and the outside colour
-    (the two after it), and its coverage is its projection between them; the sum (unclipped, so
-    noise averages out) is the blur-free edge's position for any symmetric blur.
+    the edge's first step (an L1 change above ``step`` (n,) across two pixels, twice in a row) is
+    sought from index ``start`` (n,) to ``last`` (n,), within ``seen`` (n,), the last index the
+    image shows; while the change keeps its direction the step goes on (a smeared edge), and the
+    coarse outer reference that finds the window lies past it. The edge is blurred (optics,
+    motion, resampling, compression): its window runs from after the last pure inside pixel
+    before the step to before the first pure outside one after it (or a nearly pure one, where
+    noise hides every pure one). Each window pixel is a mix of the inside colour (the two pixels
+    before the window) and the outside colour (the two after it), and its coverage is its
+    projection between them; the sum (unclipped, so noise averages out) is the blur-free edge's
+    position for any symmetric blur.
 
     An obstacle's edge is projected on the colour difference. A ``marker``'s (n,) edge is measured
     on colour alone (orthogonal to the ``grey`` axis: any grey beside a marker, floor texture or a
@@ -806,7 +809,6 @@ def _tangent_circle(theta_e: float, theta_m: float, s_m: float, radius: float,
 _F32 = np.float32
 _K_PURE_IN, _K_FLAT_IN = _F32(1.0 - EDGE_PURE), _F32(1.0 - EDGE_FLAT)
 _K_PURE, _K_FLAT = _F32(EDGE_PURE), _F32(EDGE_FLAT)
-_K_STEP = _F32(EDGE_CONTRAST * HORIZON_ROWS)
 _K_THIRD = _F32((THIRD_COLOUR * HORIZON_ROWS) ** 2)
 _K_LUMA_ERR, _K_CHROMA_ERR2 = _F32(LUMA_ERROR), _F32(CHROMA_ERROR ** 2)
 _K_SLOPE = _F32(MAX_SHADE_SLOPE)
