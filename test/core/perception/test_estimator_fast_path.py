@@ -30,8 +30,9 @@ import bench_perception as bench  # noqa: E402
 
 REALISTIC = ImagingSpec(**PRESETS["realistic"])
 TOL_M = 1e-6
+# The estimator's compiled loops (None: its numpy code runs).
 COMPILED = ("_edge_length_compiled", "_profiles_compiled", "_classify_compiled", "_run_table_compiled",
-            "_background_mean_compiled")  # the estimator's compiled loops (None: its numpy code runs)
+            "_background_mean_compiled", "_class_ends_compiled")
 
 
 @pytest.fixture
@@ -53,10 +54,11 @@ def _compare(estimator, image, reference, pan: float = 0.0) -> int:
     calls = []
     edge_length_fast = est_mod._edge_length_fast
 
-    def spy(prof, start, seen, marker, grey, *, far, extrapolate):
-        out = edge_length_fast(prof, start, seen, marker, grey, far=far, extrapolate=extrapolate)
+    def spy(prof, start, seen, marker, grey, *, far, extrapolate, last, step):
+        out = edge_length_fast(prof, start, seen, marker, grey, far=far, extrapolate=extrapolate, last=last,
+                               step=step)
         calls.append((out.copy(), est_mod._edge_length(prof, start, seen, marker, grey, far=far,
-                                                       extrapolate=extrapolate)))
+                                                       extrapolate=extrapolate, last=last, step=step)))
         return out
 
     reference(True)
