@@ -114,17 +114,32 @@ def free_domain_id(rng) -> int:
     raise RuntimeError("no free ROS domain id found among 50 tries")
 
 
+def _batch_scheduling() -> None:
+    """In the child, before it runs: Linux's SCHED_BATCH (where there is one; else nothing)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass
+
+
 class Child:
-    """One node process; its output lines go to a log file and, prefixed, to ``echo``."""
+    """One node process; its output lines go to a log file and, prefixed, to ``echo``.
+
+    ``batch``: the process runs under SCHED_BATCH: when a message wakes it, it does not take the core
+    from the process that sent it. In lock-step the world is the one process every frame waits on,
+    and on two cores each robot woken by its frames used to preempt it mid-publish (docs/ROS.md,
+    "Processes"); a batch process still gets its fair share of CPU, after the running one's slice.
+    """
 
     def __init__(self, name: str, argv: list[str], env: dict[str, str], log_path: Path,
-                 echo: Callable[[str], None]) -> None:
+                 echo: Callable[[str], None], *, batch: bool = False) -> None:
         self.name = name
         self.argv = argv
         self.log_path = log_path
         self.log_file: TextIO = open(log_path, "w", encoding="utf-8")
         self.proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, start_new_session=True)
+                                     stdin=subprocess.DEVNULL, start_new_session=True,
+                                     preexec_fn=_batch_scheduling if batch else None)
         self.echo = echo
         self.thread = threading.Thread(target=self._pump, daemon=True, name=f"log-{name}")
         self.thread.start()

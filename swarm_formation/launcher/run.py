@@ -52,9 +52,9 @@ RESULTS_WAIT_S = 10.0  # wall s the launcher waits for the world's results once 
 RESULTS_AFTER_EXIT_S = 3.0  # ... and at most this long after its process is gone (a loaded host is slow)
 
 PROCESS_MODES = ("node", "robot", "cores", "swarm")
-# One process per robot: less CPU per frame than one per node, and its robots' work is not serialised on one
-# core as one process for the whole swarm would (docs/ROS.md, "Processes", has the measurement).
-DEFAULT_PROCESSES = "robot"
+# One process per core, the robots spread over them: each process pays the imports and the compiled loops
+# once, and the robots' work still spreads over the cores (docs/ROS.md, "Processes", has the measurement).
+DEFAULT_PROCESSES = "cores"
 
 
 def robot_processes(robots: tuple[int, ...], camera: bool, mode: str) -> list[tuple[str, list[tuple[str, int]]]]:
@@ -300,9 +300,9 @@ class Run:
             self.stop_reason = f"interrupted by {name}"
             self.stop_code = 128 + signum
 
-    def spawn(self, name: str, module: str, ros_args: list[str], env: dict[str, str]) -> None:
+    def spawn(self, name: str, module: str, ros_args: list[str], env: dict[str, str], batch: bool = False) -> None:
         log = self.out / "logs" / (name.replace("/", "_") + ".log")
-        self.children.append(Child(name, node_argv(module, ros_args), env, log, self.console.line))
+        self.children.append(Child(name, node_argv(module, ros_args), env, log, self.console.line, batch=batch))
 
     def execute(self) -> int:
         sc, out = self.sc, self.out
@@ -358,7 +358,7 @@ class Run:
             rec = recording.recorder_launch(out, sc, record_images=self.args.record_images, lockstep=self.lockstep)
             # Across hosts every process keeps the run's UDP-only profile (no shared memory anywhere).
             recorder = Child("recorder", rec.argv, {**env, **rec.env} if not self.peers else env,
-                             out / "logs" / "recorder.log", self.console.line)
+                             out / "logs" / "recorder.log", self.console.line, batch=self.lockstep)
             self.bag = rec.bag
         if self.args.live:  # before the world: its readers are matched before frame 0, like the recorder's
             self.live = Child("live", recording.live_launch(out, sc, self.args.live_port), env,
@@ -372,11 +372,12 @@ class Run:
             if len(nodes) == 1 and self.args.processes == "node":
                 (kind, rid), = nodes
                 self.spawn(name, kind, ["-r", f"__node:={kind}", "-r", f"__ns:=/robot{rid}",
-                                        "--params-file", str(files[f"robot{rid}"])], env)
+                                        "--params-file", str(files[f"robot{rid}"])], env, batch=self.lockstep)
             else:
                 log = self.out / "logs" / (name.replace("/", "_") + ".log")
                 argv = host_argv([(kind, f"/robot{rid}", files[f"robot{rid}"]) for kind, rid in nodes])
-                self.children.append(Child(name, argv, env, log, self.console.line))
+                # Lock-step only: in real time a robot woken by its frame should answer at once.
+                self.children.append(Child(name, argv, env, log, self.console.line, batch=self.lockstep))
         self.children += [recorder] if recorder else []  # after the world: children[0] stays the world
         if not self.children:
             return self._fail("nothing to start", 2)
