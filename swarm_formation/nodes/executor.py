@@ -179,7 +179,9 @@ class LeanExecutor:
         if not ready:
             return []
         ready = set(ready)
-        return [x for x in entities if x[0] in ready]
+        # A callback of this wake-up may have destroyed an entity (the recorder re-subscribes with another
+        # QoS from its discovery timer): its handle's pointer is then 0, and taking from it would raise.
+        return [x for x in entities if x[0] in ready and x[2].pointer == x[0]]
 
     def _check_supported(self, key: tuple) -> None:
         """Refuse what this executor cannot run as rclpy would (module docstring)."""

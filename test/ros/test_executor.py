@@ -239,3 +239,40 @@ def test_drain_takes_every_queued_message_in_one_wake_up(ctx) -> None:
     time.sleep(0.5)
     assert lean.spin_once(1.0) == 1  # without drain: one message per ready subscription and wake-up
     node.destroy_node()
+
+
+def test_a_subscription_destroyed_by_a_timer_of_the_same_wake_up_is_not_taken(ctx) -> None:
+    # The recorder's discovery timer re-subscribes a topic with its publishers' QoS: the old subscription,
+    # ready in the same wake-up, must be left alone (taking from a destroyed one raises RCLError).
+    from std_msgs.msg import Int32
+
+    from swarm_formation.nodes.common import lockstep_qos
+    from swarm_formation.nodes.executor import LeanExecutor
+
+    node = rclpy.create_node("lean_resubscribe", context=ctx)
+    got: list[int] = []
+    subs = [node.create_subscription(Int32, "/lean_resubscribe", lambda m: got.append(m.data), lockstep_qos(100))]
+    pub = node.create_publisher(Int32, "/lean_resubscribe", lockstep_qos(100))
+    fired = []
+
+    def resubscribe() -> None:
+        if not fired:
+            node.destroy_subscription(subs[0])
+            subs.append(node.create_subscription(Int32, "/lean_resubscribe", lambda m: got.append(m.data),
+                                                 lockstep_qos(100)))
+        fired.append(1)
+
+    ex = LeanExecutor(node)
+    try:
+        assert spin_until(ex, lambda: pub.get_subscription_count() == 1)
+        for i in range(20):
+            pub.publish(Int32(data=i))
+        assert spin_until(ex, lambda: len(got) >= 1)  # the first subscription has messages queued
+        node.create_timer(0.01, resubscribe)
+        time.sleep(0.05)  # the timer is due and the subscription still ready: one wake-up serves both
+        assert spin_until(ex, lambda: bool(fired))
+        for i in range(20, 25):
+            pub.publish(Int32(data=i))
+        assert spin_until(ex, lambda: 24 in got)  # the new subscription takes what comes next
+    finally:
+        node.destroy_node()
