@@ -86,7 +86,6 @@ class LeanExecutor:
         self._key: tuple | None = None
         self._wait_set = None
         self._services_at = -float("inf")  # when services were last in the wait set (time.monotonic)
-        self._with_waitables = True
 
     # ------------------------------------------------------------------ public
 
@@ -109,7 +108,7 @@ class LeanExecutor:
         ws.wait(-1 if timeout_sec is None else int(max(timeout_sec, 0.0) * 1e9))
         if not self.context.ok():
             raise ExternalShutdownException()
-        return self._serve(ws)
+        return self._serve(ws, with_services)
 
     def shutdown(self) -> None:
         """Release the SIGINT guard condition."""
@@ -134,7 +133,6 @@ class LeanExecutor:
                 continue
             for h in handles:
                 add(h)
-        self._with_waitables = with_services
         if with_services:
             for w in waitables:
                 w.add_to_wait_set(ws)
@@ -201,7 +199,7 @@ class LeanExecutor:
                         f"LeanExecutor: {kind} {name} has an async callback ({callback.__qualname__}); "
                         f"use rclpy's executors for coroutines")
 
-    def _serve(self, ws) -> int:
+    def _serve(self, ws, with_waitables: bool = True) -> int:
         served = 0
         for _, t, h in self._ready(ws, "timer"):
             if h.is_timer_ready():
@@ -237,7 +235,7 @@ class LeanExecutor:
             if header is not None:
                 s.send_response(s.callback(request, s.srv_type.Response()), header)
                 served += 1
-        for w in self._key[5] if self._with_waitables else ():
+        for w in self._key[5] if with_waitables else ():
             if w.is_ready(ws):
                 _run_coroutine(w.execute(w.take_data()))
                 served += 1
