@@ -132,28 +132,53 @@ class StampMatcher:
         return out
 
 
+class HeldCheck:
+    """Why a lock-step node has not answered a frame, checked every so often (:func:`warn_when_held`).
+
+    Names what is missing: the side values of a held primary, or, when side messages still arrive
+    (a newer one since the last check) but the primary's subscription has matched no publisher,
+    the primary itself. Side messages that stopped with the primary's publisher are a world that
+    has ended, not a fault: no warning.
+    """
+
+    def __init__(self, matcher: StampMatcher, primary: str, after_s: float = 5.0) -> None:
+        self.matcher, self.primary, self.after_s = matcher, primary, after_s
+        self._newest: dict[str, int | None] = dict.fromkeys(matcher.streams)
+
+    def __call__(self, publisher_count: int | None) -> str | None:
+        """The warning to log now (None: nothing wrong). ``publisher_count``: the primary
+        subscription's matched publishers (None: not watched)."""
+        m = self.matcher
+        newest = {s: next(reversed(buf)) if buf else None for s, buf in m.side.items()}
+        arriving = [s for s in m.streams if newest[s] is not None and newest[s] != self._newest[s]]
+        self._newest = newest
+        held = m.held(self.after_s)
+        if held is not None:
+            key, age, missing = held
+            return (f"{self.primary} of t = {key / 1e9:.3f} s held for {age:.0f} s: no "
+                    f"{' or '.join(missing) or 'side message'} of that stamp has arrived")
+        if publisher_count == 0 and arriving and not m.pending:
+            return (f"{self.primary}: no publisher matched, while {' and '.join(arriving)} arrive: "
+                    "is its node running, and does DDS discovery reach it?")
+        return None
+
+
 def warn_when_held(node, matcher: StampMatcher, primary: str, primary_sub=None, after_s: float = 5.0) -> None:
-    """Lock-step: say, every ``after_s`` of wall time, why this node has not answered a frame.
+    """Lock-step: say, every ``after_s`` of wall time, why this node has not answered a frame
+    (:class:`HeldCheck`).
 
     Lock-step matching waits forever, and the world waits for the answer, so a message
-    that never arrives stops the run at that frame; this names the one missing: side
-    values of a held primary, or (``primary_sub`` given) the primary itself when its
-    subscription has matched no publisher although side messages arrive. The timer runs
-    on the steady clock: the sim clock stands still while the run waits.
+    that never arrives stops the run at that frame. The timer runs on the steady clock:
+    the sim clock stands still while the run waits.
     """
     from rclpy.clock import Clock, ClockType
 
+    held = HeldCheck(matcher, primary, after_s)
+
     def check() -> None:
-        held = matcher.held(after_s)
-        if held is not None:
-            key, age, missing = held
-            node.get_logger().warning(f"{primary} of t = {key / 1e9:.3f} s held for {age:.0f} s: no "
-                                      f"{' or '.join(missing) or 'side message'} of that stamp has arrived")
-        elif (primary_sub is not None and any(matcher.side.values()) and not matcher.pending
-              and primary_sub.get_publisher_count() == 0):
-            node.get_logger().warning(f"{primary}: no publisher matched, while "
-                                      f"{' and '.join(s for s in matcher.streams if matcher.side[s])} arrive: "
-                                      "is its node running, and does DDS discovery reach it?")
+        text = held(primary_sub.get_publisher_count() if primary_sub is not None else None)
+        if text is not None:
+            node.get_logger().warning(text)
 
     node.create_timer(after_s, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
