@@ -317,100 +317,41 @@ class DepthEstimator:
         at the object's foot. A marker's edge is sought near where its class ends in the profile
         (:meth:`_edges`).
         """
-        marker = col_cls < self._n_markers
         grey = _grey_axis(row, cls)
-        width = len(cls)
-        a = np.array([r.first for r in runs])
-        b = np.array([r.last for r in runs])
+        a = np.array([r.first for r in runs], dtype=np.int64)
+        b = np.array([r.last for r in runs], dtype=np.int64)
         m, n = len(runs), len(cols)
-        depth = np.minimum(SIDE_DEPTH, (b - a) // 2)
-        s = np.concatenate((a + depth, b - depth))  # the side profiles' first columns: left sides, right sides
-        out = np.concatenate((-np.ones_like(a), np.ones_like(b)))
-        k_side = np.arange(SIDE_DEPTH + EDGE_BAND[1] + 4)
-        colsp = s[None, :] + out[None, :] * k_side[:, None]  # (Ks, 2m)
-        clipped = np.minimum(np.maximum(colsp, 0), width - 1)
-        valid = (colsp >= 0) & (colsp < width) & (cls[clipped] != _INVALID)
-        seen_side = np.where(valid.all(axis=0), len(k_side) - 1, valid.argmin(axis=0) - 1)
         if self._maps is None:
             src, src_cols = image, cols
         else:  # undistort only these columns
             m1, m2 = (np.ascontiguousarray(mp.take(cols, axis=1)) for mp in self._maps)
             src, src_cols = cv2.remap(image, m1, m2, cv2.INTER_LINEAR), np.arange(n)
         r0 = self._row
-        prof = _profiles_fast(src, src_cols, row[clipped], r0)
-        seen = np.concatenate((seen_side, r0 - self._top_valid[cols], self._bot_valid[cols] - r0))
-        start = np.concatenate((np.tile(depth, 2) - 2, np.zeros(2 * n, dtype=np.int64)))
-        is_marker = np.concatenate((np.tile(cls[a] < self._n_markers, 2), marker, marker))
-        far = np.concatenate((np.ones(2 * m + n, dtype=bool), np.zeros(n, dtype=bool)))
-        side = np.concatenate((np.ones(2 * m, dtype=bool), np.zeros(2 * n, dtype=bool)))
-        # Where each marker's class ends in its profiles: the sides' from the runs, the columns' classified here.
-        ends = np.concatenate((np.where(np.tile(cls[a] < self._n_markers, 2), np.tile(depth, 2), -1),
-                               self._class_ends(prof[:, 2 * m:], np.tile(col_cls, 2))))
+        s, prof, start, seen, is_marker, far, side, ends = _measure_inputs_fast(
+            src, src_cols, cols, row, cls, a, b, col_cls, r0, self._top_valid, self._bot_valid, self._table,
+            self._n_markers)
         length = self._edges(prof, start, seen, is_marker, grey, far, side, ends)
         # A column whose object does not cover all the rows the runs were classified on (a far object
         # whose edge reaches the horizon under a tilted mount) has no edges to measure from there.
-        rows = src[self._rows[[0, -1]]].take(src_cols, axis=1).astype(np.int16)
-        across = np.abs(rows[1] - rows[0]).sum(axis=1) > EDGE_CONTRAST
-        length[2 * m:] = np.where(np.tile(across, 2), np.nan, length[2 * m:])
+        crossed = np.flatnonzero(np.abs(src[self._rows[-1]].take(src_cols, axis=0).astype(np.int16)
+                                        - src[self._rows[0]].take(src_cols, axis=0)).sum(axis=1) > EDGE_CONTRAST)
+        length[2 * m + crossed] = np.nan
+        length[2 * m + n + crossed] = np.nan
         # A side whose edge is not found in its profile keeps its run's end, as classified.
-        u_left = np.where(np.isnan(length[:m]), a - 0.5, s[:m] + 0.5 - length[:m])
-        u_right = np.where(np.isnan(length[m:2 * m]), b + 0.5, s[m:] - 0.5 + length[m:2 * m])
-        for run, ul, ur in zip(runs, u_left.tolist(), u_right.tolist()):
-            run.u_left, run.u_right = ul, ur
+        for run, s_left, s_right, l_left, l_right in zip(runs, s[:m].tolist(), s[m:].tolist(), length[:m].tolist(),
+                                                         length[m:2 * m].tolist()):
+            run.u_left = run.first - 0.5 if math.isnan(l_left) else s_left + 0.5 - l_left
+            run.u_right = run.last + 0.5 if math.isnan(l_right) else s_right - 0.5 + l_right
         return r0 + 0.5 - length[2 * m:2 * m + n], r0 - 0.5 + length[2 * m + n:]
-
-    def _class_ends(self, prof: np.ndarray, col_cls: np.ndarray) -> np.ndarray:
-        """Per column profile (K, n, 3) of a marker of class ``col_cls`` (n,): the last index before two
-        pixels in a row of another class (-1 for other objects' profiles, K where its class never ends)."""
-        if _class_ends_compiled is not None:  # the same ends, by a compiled loop that stops at each end
-            return _class_ends_compiled(np.ascontiguousarray(prof), self._table, col_cls.astype(np.int64),
-                                        self._n_markers)
-        out = np.full(prof.shape[1], -1, dtype=np.int64)
-        mk = np.flatnonzero(col_cls < self._n_markers)
-        if len(mk):
-            q = (prof[:, mk] // HORIZON_ROWS).astype(np.int32) >> 3
-            other = self._table[(q[..., 0] << 10) | (q[..., 1] << 5) | q[..., 2]] != col_cls[mk][None, :]
-            gone = other[1:-1] & other[2:]  # row i + 1 and i + 2 of another class
-            out[mk] = np.where(gone.any(axis=0), gone.argmax(axis=0), len(prof))
-        return out
 
     def _edges(self, prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: np.ndarray, grey: np.ndarray,
                far: np.ndarray, side: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """:func:`_edge_length` of every profile; a marker's edge starting within SIDE_REACH of ``ends``.
-
-        A step farther out is another object's: a shadowed or dim marker in front of a dark obstacle has a
-        weaker step than the obstacle's own far side or top. Not found there, the edge is sought again
-        with a step of WEAK_STEP of the contrast across its class's end; a column's then without the
-        reach (its top or bottom beyond where the class ends: a marker darkened towards its edge), a
-        side's keeps its classified end.
-        """
-        k = len(prof)
-        limited = ends >= 0
-        last = np.where(limited, ends + SIDE_REACH, k)
-        step = np.full(len(ends), EDGE_CONTRAST * HORIZON_ROWS, dtype=np.float32)
-        length = _edge_length_fast(prof, start, seen, marker, grey, far=far, extrapolate=side, last=last, step=step)
-        weak = np.flatnonzero(limited & np.isnan(length) & (ends < k - SIDE_REACH - 1))
-        if len(weak):
-            at = ends[weak]
-            beyond = prof[at + SIDE_REACH + 1, weak]
-            across = np.abs(beyond.astype(np.int32) - prof[np.maximum(at - 2, 0), weak]).sum(axis=1)
-            low = np.maximum(WEAK_STEP * across, WEAK_STEP_MIN * HORIZON_ROWS).astype(np.float32)
-            # Not against another marker: two markers' colours meet in JPEG's coarse chroma, a step too
-            # blurred to place (the side keeps its classified end).
-            q = (beyond // HORIZON_ROWS).astype(np.int32) >> 3
-            beyond_cls = self._table[(q[:, 0] << 10) | (q[:, 1] << 5) | q[:, 2]]
-            keep = (low < step[weak]) & ((beyond_cls < 0) | (beyond_cls >= self._n_markers))
-            weak, low = weak[keep], low[keep]
-        if len(weak):
-            length[weak] = _edge_length_fast(np.ascontiguousarray(prof[:, weak]), start[weak], seen[weak],
-                                             marker[weak], grey, far=far[weak], extrapolate=side[weak],
-                                             last=last[weak], step=low)
-        lost = np.flatnonzero(limited & np.isnan(length) & ~side)
-        if len(lost):
-            length[lost] = _edge_length_fast(np.ascontiguousarray(prof[:, lost]), start[lost], seen[lost],
-                                             marker[lost], grey, far=far[lost], extrapolate=side[lost],
-                                             last=np.full(len(lost), k, dtype=np.int64), step=step[lost])
-        return length
+        """:func:`_edges` of these profiles, by the compiled loop where numba is installed (the same lengths)."""
+        if _edges_compiled is None:
+            return _edges(prof, start, seen, marker, grey, far, side, ends, self._table, self._n_markers)
+        return _edges_compiled(np.ascontiguousarray(prof), start.astype(np.int64), seen.astype(np.int64),
+                               marker.astype(np.bool_), grey.astype(np.float32), far.astype(np.bool_),
+                               side.astype(np.bool_), ends.astype(np.int64), self._table, int(self._n_markers))
 
     def _resolve_occlusions(self, runs: list[_Run], depths: list[dict[str, tuple[float, float]]]) -> None:
         """Where two runs touch, the nearer object's side is free and the farther one's hidden."""
@@ -632,6 +573,95 @@ def _free_sides(cls: np.ndarray, first: np.ndarray, last: np.ndarray) -> tuple[n
     return left, right
 
 
+def _edges(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: np.ndarray, grey: np.ndarray,
+           far: np.ndarray, side: np.ndarray, ends: np.ndarray, table: np.ndarray, n_markers: int) -> np.ndarray:
+    """:func:`_edge_length` of every profile; a marker's edge starting within SIDE_REACH of ``ends``.
+
+    A step farther out is another object's: a shadowed or dim marker in front of a dark obstacle has a
+    weaker step than the obstacle's own far side or top. Not found there, the edge is sought again
+    with a step of WEAK_STEP of the contrast across its class's end; a column's then without the
+    reach (its top or bottom beyond where the class ends: a marker darkened towards its edge), a
+    side's keeps its classified end.
+    """
+    k = len(prof)
+    limited = ends >= 0
+    last = np.where(limited, ends + SIDE_REACH, k)
+    step = np.full(len(ends), EDGE_CONTRAST * HORIZON_ROWS, dtype=np.float32)
+    length = _edge_length(prof, start, seen, marker, grey, far=far, extrapolate=side, last=last, step=step)
+    weak = np.flatnonzero(limited & np.isnan(length) & (ends < k - SIDE_REACH - 1))
+    if len(weak):
+        at = ends[weak]
+        beyond = prof[at + SIDE_REACH + 1, weak]
+        across = np.abs(beyond.astype(np.int32) - prof[np.maximum(at - 2, 0), weak]).sum(axis=1)
+        low = np.maximum(WEAK_STEP * across, WEAK_STEP_MIN * HORIZON_ROWS).astype(np.float32)
+        # Not against another marker: two markers' colours meet in JPEG's coarse chroma, a step too
+        # blurred to place (the side keeps its classified end).
+        q = (beyond // HORIZON_ROWS).astype(np.int32) >> 3
+        beyond_cls = table[(q[:, 0] << 10) | (q[:, 1] << 5) | q[:, 2]]
+        keep = (low < step[weak]) & ((beyond_cls < 0) | (beyond_cls >= n_markers))
+        weak, low = weak[keep], low[keep]
+    if len(weak):
+        length[weak] = _edge_length(np.ascontiguousarray(prof[:, weak]), start[weak], seen[weak],
+                                    marker[weak], grey, far=far[weak], extrapolate=side[weak],
+                                    last=last[weak], step=low)
+    lost = np.flatnonzero(limited & np.isnan(length) & ~side)
+    if len(lost):
+        length[lost] = _edge_length(np.ascontiguousarray(prof[:, lost]), start[lost], seen[lost],
+                                    marker[lost], grey, far=far[lost], extrapolate=side[lost],
+                                    last=np.full(len(lost), k, dtype=np.int64), step=step[lost])
+    return length
+
+
+def _measure_inputs(src: np.ndarray, src_cols: np.ndarray, cols: np.ndarray, row: np.ndarray, cls: np.ndarray,
+                    a: np.ndarray, b: np.ndarray, col_cls: np.ndarray, r0: int, top_valid: np.ndarray,
+                    bot_valid: np.ndarray, table: np.ndarray, n_markers: int) -> tuple[np.ndarray, ...]:
+    """What :meth:`DepthEstimator._edges` measures, for runs ``a..b`` (their first and last columns on the
+    class row ``cls``) and the canvas columns ``cols`` (objects of class ``col_cls``, read from ``src`` at
+    ``src_cols``): the side profiles' first columns ``s`` (left sides, then right sides), and per profile
+    (left sides, right sides, columns up, columns down) its pixels (:func:`_profiles`), the index its
+    edge is sought from, the last index the image shows, whether it is a marker's, whether its background
+    is far, whether it is a side, and where its marker's class ends (:func:`_class_ends`).
+
+    A side's profile runs outwards along the horizon row ``row`` from SIDE_DEPTH pixels inside its run
+    (or its middle); a column's two run up and down from the horizon row ``r0``.
+    """
+    width = len(cls)
+    m, n = len(a), len(cols)
+    depth = np.minimum(SIDE_DEPTH, (b - a) // 2)
+    s = np.concatenate((a + depth, b - depth))  # the side profiles' first columns: left sides, right sides
+    out = np.concatenate((-np.ones_like(a), np.ones_like(b)))
+    k_side = np.arange(SIDE_DEPTH + EDGE_BAND[1] + 4)
+    colsp = s[None, :] + out[None, :] * k_side[:, None]  # (Ks, 2m)
+    clipped = np.minimum(np.maximum(colsp, 0), width - 1)
+    valid = (colsp >= 0) & (colsp < width) & (cls[clipped] != _INVALID)
+    seen_side = np.where(valid.all(axis=0), len(k_side) - 1, valid.argmin(axis=0) - 1)
+    prof = _profiles(src, src_cols, row[clipped], r0)
+    seen = np.concatenate((seen_side, r0 - top_valid[cols], bot_valid[cols] - r0))
+    start = np.concatenate((np.tile(depth, 2) - 2, np.zeros(2 * n, dtype=np.int64)))
+    marker = col_cls < n_markers
+    run_marker = cls[a] < n_markers
+    is_marker = np.concatenate((np.tile(run_marker, 2), marker, marker))
+    far = np.concatenate((np.ones(2 * m + n, dtype=bool), np.zeros(n, dtype=bool)))
+    side = np.concatenate((np.ones(2 * m, dtype=bool), np.zeros(2 * n, dtype=bool)))
+    # Where each marker's class ends in its profiles: the sides' from the runs, the columns' classified here.
+    ends = np.concatenate((np.where(np.tile(run_marker, 2), np.tile(depth, 2), -1),
+                           _class_ends(prof[:, 2 * m:], table, np.tile(col_cls, 2), n_markers)))
+    return s, prof, start, seen, is_marker, far, side, ends
+
+
+def _class_ends(prof: np.ndarray, table: np.ndarray, col_cls: np.ndarray, n_markers: int) -> np.ndarray:
+    """Per column profile (K, n, 3) of a marker of class ``col_cls`` (n,): the last index before two
+    pixels in a row of another class (-1 for other objects' profiles, K where its class never ends)."""
+    out = np.full(prof.shape[1], -1, dtype=np.int64)
+    mk = np.flatnonzero(col_cls < n_markers)
+    if len(mk):
+        q = (prof[:, mk] // HORIZON_ROWS).astype(np.int32) >> 3
+        other = table[(q[..., 0] << 10) | (q[..., 1] << 5) | q[..., 2]] != col_cls[mk][None, :]
+        gone = other[1:-1] & other[2:]  # row i + 1 and i + 2 of another class
+        out[mk] = np.where(gone.any(axis=0), gone.argmax(axis=0), len(prof))
+    return out
+
+
 def _profiles(src: np.ndarray, src_cols: np.ndarray, side: np.ndarray, r0: int) -> np.ndarray:
     """One block of profiles (K, Ns + 2 n, 3) int16, each padded with its last pixel: the side
     profiles ``side`` (Ks, Ns, 3) int16 of the horizon row, then up and then down from row ``r0`` in
@@ -799,17 +829,20 @@ def _tangent_circle(theta_e: float, theta_m: float, s_m: float, radius: float,
     return (t * e[0] + radius * n[0], t * e[1] + radius * n[1])
 
 
-# ---------------------------------------------------------------------- compiled edges
+# ---------------------------------------------------------------------- compiled loops
 #
-# _edge_length, one profile at a time in a compiled loop: the numpy version's cost is the fixed
-# overhead of its ~100 array calls, not their data. The loop repeats its arithmetic in its dtypes
-# and order (float32 where it is float32, Python constants cast to float32 where numpy casts them),
-# so both give the same bits; test_estimator_fast_path.py checks them against each other.
+# _measure_inputs and _edges (its three passes of _edge_length, one profile at a time) in compiled
+# loops: the numpy versions' cost is the fixed overhead of their array calls (a hundred and more a
+# frame), not their data. The loops repeat numpy's arithmetic in its dtypes and order (float32 where
+# it is float32, Python constants cast to float32 where numpy casts them; each pass's flags taken
+# over its own profiles, as numpy measures each pass as one block), so both give the same numbers;
+# test_estimator_fast_path.py checks them against each other.
 
 _F32 = np.float32
 _K_PURE_IN, _K_FLAT_IN = _F32(1.0 - EDGE_PURE), _F32(1.0 - EDGE_FLAT)
 _K_PURE, _K_FLAT = _F32(EDGE_PURE), _F32(EDGE_FLAT)
 _K_THIRD = _F32((THIRD_COLOUR * HORIZON_ROWS) ** 2)
+_K_STEP = _F32(EDGE_CONTRAST * HORIZON_ROWS)
 _K_LUMA_ERR, _K_CHROMA_ERR2 = _F32(LUMA_ERROR), _F32(CHROMA_ERROR ** 2)
 _K_SLOPE = _F32(MAX_SHADE_SLOPE)
 _K_L0, _K_L1, _K_L2 = (_F32(v) for v in _LUMA)
@@ -818,172 +851,260 @@ _K_DY_MIN, _K_EPS_W, _K_EPS_UNIT = _F32(1e-3), _F32(1e-12), _F32(1e-6)
 _K_X = (_F32(-1.5), _F32(-0.5), _F32(0.5), _F32(1.5))
 
 
-def _edge_length_loop(prof, start, seen, marker, grey, far, extrapolate, last, step, any_far_marker,
-                      any_extrapolate):  # pragma: no cover - compiled; the same as _edge_length
+def _edges_loop(prof, start, seen, marker, grey, far, side, ends, table,
+                n_markers):  # pragma: no cover - compiled; the same as _edges
     k, n = prof.shape[0], prof.shape[1]
     nb = EDGE_BAND[0] + EDGE_BAND[1] + 1
     i0 = EDGE_BAND[0]
     g0, g1, g2 = grey[0], grey[1], grey[2]
-    out = np.empty(n, np.float64)
+    out = np.full(n, np.nan)
     band = np.empty((nb, 3), np.float32)
     g = np.empty(nb, np.float32)
     h = np.empty(nb, np.float32)
+    todo = np.arange(n)
+    steps = np.full(n, _K_STEP, np.float32)
+    lasts = np.empty(n, np.int64)
     for p in range(n):
-        # The edge's first step: two steps of contrast in a row, from index start on.
-        found = False
-        e = 1
-        for j in range(max(start[p] - 1, 0), k - 3):
-            d0 = (abs(prof[j + 2, p, 0] - prof[j, p, 0]) + abs(prof[j + 2, p, 1] - prof[j, p, 1])
-                  + abs(prof[j + 2, p, 2] - prof[j, p, 2]))
-            d1 = (abs(prof[j + 3, p, 0] - prof[j + 1, p, 0]) + abs(prof[j + 3, p, 1] - prof[j + 1, p, 1])
-                  + abs(prof[j + 3, p, 2] - prof[j + 1, p, 2]))
-            if j + 1 > last[p]:
-                break
-            if d0 > step[p] and d1 > step[p] and j + 1 >= start[p]:
-                found = True
-                e = j + 1
-                break
-        # How long the step goes on in the direction it began: the coarse outer reference lies beyond it.
-        run = 0
-        j0 = min(e - 1, k - 3)
-        f0 = np.int64(prof[j0 + 2, p, 0]) - np.int64(prof[j0, p, 0])
-        f1 = np.int64(prof[j0 + 2, p, 1]) - np.int64(prof[j0, p, 1])
-        f2 = np.int64(prof[j0 + 2, p, 2]) - np.int64(prof[j0, p, 2])
-        for t in range(RAMP_PX):
-            j = min(e - 1 + t, k - 3)
-            t0 = np.int64(prof[j + 2, p, 0]) - np.int64(prof[j, p, 0])
-            t1 = np.int64(prof[j + 2, p, 1]) - np.int64(prof[j, p, 1])
-            t2 = np.int64(prof[j + 2, p, 2]) - np.int64(prof[j, p, 2])
-            dot = t0 * f0 + t1 * f1 + t2 * f2
-            if not ((abs(t0) + abs(t1)) + abs(t2) > step[p] and dot > 0
-                    and 4 * dot * dot > (t0 * t0 + t1 * t1 + t2 * t2) * (f0 * f0 + f1 * f1 + f2 * f2)):
-                break
-            run += 1
-        qo = i0 + max(run + 1, 4)
-        for r in range(nb):
-            q = min(max(e + r - i0, 0), k - 1)
-            for c in range(3):
-                band[r, c] = _F32(prof[q, p, c])
-        mk = marker[p]
-        # Coarse coverage between band rows i0 - 3 and qo.
-        r0 = band[i0 - 3, 0] - band[qo, 0]
-        r1 = band[i0 - 3, 1] - band[qo, 1]
-        r2 = band[i0 - 3, 2] - band[qo, 2]
-        along = (r0 * g0 + r1 * g1) + r2 * g2
-        if not mk:
-            along = _F32(0.0)
-        s0, s1, s2 = r0 - along * g0, r1 - along * g1, r2 - along * g2
-        norm = max((r0 * s0 + r1 * s1) + r2 * s2, _K_ONE)
-        cref = (band[qo, 0] * s0 + band[qo, 1] * s1) + band[qo, 2] * s2
-        for r in range(nb):
-            g[r] = (((band[r, 0] * s0 + band[r, 1] * s1) + band[r, 2] * s2) - cref) / norm
-        pure, nearly = -k, -k
-        for r in range(i0):
-            if g[r] >= _K_PURE_IN:
-                pure = r
-            if g[r] >= _K_FLAT_IN:
-                nearly = r
-        a = pure if pure >= nearly - 2 else nearly
-        pure_out, nearly_out = k, k
-        for r in range(nb - 1, i0, -1):
-            if abs(g[r]) <= _K_PURE:
-                pure_out = r
-            if g[r] <= _K_FLAT:
-                nearly_out = r
-        b = min(pure_out, nearly_out + 2)
-        ok = (found and a >= 1 and b <= nb - 2 and e + a - i0 >= 0
-              and e + b - i0 < min(seen[p], k - 1))
-        if not ok:
-            a, b = i0 - 1, i0 + 1
-        j_a = a - i0
-        # References: the two pixels before the window, the two after it (the nearer alone if they differ).
-        split_in = ((abs(band[a, 0] - band[a - 1, 0]) + abs(band[a, 1] - band[a - 1, 1]))
-                    + abs(band[a, 2] - band[a - 1, 2])) > step[p]
-        split_out = ((abs(band[b, 0] - band[b + 1, 0]) + abs(band[b, 1] - band[b + 1, 1]))
-                     + abs(band[b, 2] - band[b + 1, 2])) > step[p]
-        if split_in:
-            in0, in1, in2 = band[a, 0], band[a, 1], band[a, 2]
-        else:
-            in0 = _K_HALF * (band[a, 0] + band[a - 1, 0])
-            in1 = _K_HALF * (band[a, 1] + band[a - 1, 1])
-            in2 = _K_HALF * (band[a, 2] + band[a - 1, 2])
-        if split_out:
-            o0, o1, o2 = band[b, 0], band[b, 1], band[b, 2]
-        else:
-            o0 = _K_HALF * (band[b, 0] + band[b + 1, 0])
-            o1 = _K_HALF * (band[b, 1] + band[b + 1, 1])
-            o2 = _K_HALF * (band[b, 2] + band[b + 1, 2])
-        sp0, sp1, sp2 = in0 - o0, in1 - o1, in2 - o2
-        if not ((abs(sp0) + abs(sp1)) + abs(sp2)) > step[p]:
-            ok = False
-        along = (sp0 * g0 + sp1 * g1) + sp2 * g2
-        if not mk:
-            along = _F32(0.0)
-        dc0, dc1, dc2 = sp0 - along * g0, sp1 - along * g1, sp2 - along * g2  # _direction(span)
-        nv = max((sp0 * dc0 + sp1 * dc1) + sp2 * dc2, _K_ONE)
-        v0, v1, v2 = dc0 / nv, dc1 / nv, dc2 / nv
-        if any_far_marker:
-            un = max(np.sqrt((sp0 * sp0 + sp1 * sp1) + sp2 * sp2), _K_EPS_UNIT)
-            u0, u1, u2 = sp0 / un, sp1 / un, sp2 / un
-            third = False
-            for rr in range(b - 1, b + 2):  # a third colour in the window's last pixel or the references
-                q0, q1, q2 = band[rr, 0] - o0, band[rr, 1] - o1, band[rr, 2] - o2
-                pr = (q0 * u0 + q1 * u1) + q2 * u2
-                if ((q0 * q0 + q1 * q1) + q2 * q2) - pr * pr > _K_THIRD:
-                    third = True
-            dy = (sp0 * _K_L0 + sp1 * _K_L1) + sp2 * _K_L2
-            wy = dy / _K_LUMA_ERR
-            wy = wy * wy
-            wc = ((dc0 * dc0 + dc1 * dc1) + dc2 * dc2) / _K_CHROMA_ERR2
-            w = wy / ((wy + wc) + _K_EPS_W) if (mk and far[p] and not third) else _F32(0.0)
-            dyn = dy if abs(dy) > _K_DY_MIN else _K_ONE
-            w1 = _K_ONE - w
-            v0 = w1 * v0 + (w * _K_L0) / dyn
-            v1 = w1 * v1 + (w * _K_L1) / dyn
-            v2 = w1 * v2 + (w * _K_L2) / dyn
-        c = (o0 * v0 + o1 * v1) + o2 * v2
-        for r in range(nb):
-            h[r] = ((band[r, 0] * v0 + band[r, 1] * v1) + band[r, 2] * v2) - c
-        if any_extrapolate:
-            slope = _F32(0.0)
-            if extrapolate[p]:
-                acc = _K_X[0] * h[min(max(a - 3, 0), nb - 1)]
-                for t in range(1, 4):
-                    acc = acc + _K_X[t] * h[min(max(a - 3 + t, 0), nb - 1)]
-                slope = min(max(acc / _K_FIVE, -_K_SLOPE), _K_SLOPE)
-            cover = 0.0
-            for r in range(a + 1, b):
-                cover += np.float64(h[r]) / max(1.0 + np.float64(slope) * (np.float64(r - a) + 0.5), 0.5)
-        else:
-            cover32 = _F32(0.0)
-            for r in range(a + 1, b):
-                cover32 += h[r]
-            cover = np.float64(cover32)
-        if ok and cover > -0.5 and cover < b - a - 0.5:
-            out[p] = np.float64(e + j_a + 1) + cover
-        else:
-            out[p] = np.nan
+        lasts[p] = ends[p] + SIDE_REACH if ends[p] >= 0 else k
+    for stage in range(3):
+        if stage == 1:  # a marker's edge not found near its class's end: sought with a weak step
+            kept = []
+            for p in range(n):
+                at = ends[p]
+                if not (at >= 0 and np.isnan(out[p]) and at < k - SIDE_REACH - 1):
+                    continue
+                across = 0
+                for c in range(3):
+                    across += abs(np.int32(prof[at + SIDE_REACH + 1, p, c]) - np.int32(prof[max(at - 2, 0), p, c]))
+                low = np.float32(max(WEAK_STEP * across, WEAK_STEP_MIN * HORIZON_ROWS))
+                q0, q1, q2 = (prof[at + SIDE_REACH + 1, p, 0] // HORIZON_ROWS, prof[at + SIDE_REACH + 1, p, 1]
+                              // HORIZON_ROWS, prof[at + SIDE_REACH + 1, p, 2] // HORIZON_ROWS)
+                beyond_cls = table[((q0 >> 3) << 10) | ((q1 >> 3) << 5) | (q2 >> 3)]
+                if low < _K_STEP and (beyond_cls < 0 or beyond_cls >= n_markers):
+                    kept.append(p)
+                    steps[p] = low
+            todo = np.array(kept, np.int64)
+        elif stage == 2:  # a column's still not found: without the reach, at the full step
+            kept = []
+            for p in range(n):
+                if ends[p] >= 0 and np.isnan(out[p]) and not side[p]:
+                    kept.append(p)
+                    steps[p] = _K_STEP
+                    lasts[p] = k
+            todo = np.array(kept, np.int64)
+        # As the numpy path, which measures each stage's profiles as one block: its flags are the block's.
+        far_marker, any_side = False, False
+        any_far, any_marker = False, False
+        for p in todo:
+            any_far = any_far or far[p]
+            any_marker = any_marker or marker[p]
+            any_side = any_side or side[p]
+        far_marker = any_far and any_marker
+        for p in todo:
+            st, la = steps[p], lasts[p]
+            # The edge's first step: two steps of contrast in a row, from index start on.
+            found = False
+            e = 1
+            for j in range(max(start[p] - 1, 0), k - 3):
+                d0 = (abs(prof[j + 2, p, 0] - prof[j, p, 0]) + abs(prof[j + 2, p, 1] - prof[j, p, 1])
+                      + abs(prof[j + 2, p, 2] - prof[j, p, 2]))
+                d1 = (abs(prof[j + 3, p, 0] - prof[j + 1, p, 0]) + abs(prof[j + 3, p, 1] - prof[j + 1, p, 1])
+                      + abs(prof[j + 3, p, 2] - prof[j + 1, p, 2]))
+                if j + 1 > la:
+                    break
+                if d0 > st and d1 > st and j + 1 >= start[p]:
+                    found = True
+                    e = j + 1
+                    break
+            # How long the step goes on in the direction it began: the coarse outer reference lies beyond it.
+            run = 0
+            j0 = min(e - 1, k - 3)
+            f0 = np.int64(prof[j0 + 2, p, 0]) - np.int64(prof[j0, p, 0])
+            f1 = np.int64(prof[j0 + 2, p, 1]) - np.int64(prof[j0, p, 1])
+            f2 = np.int64(prof[j0 + 2, p, 2]) - np.int64(prof[j0, p, 2])
+            for t in range(RAMP_PX):
+                j = min(e - 1 + t, k - 3)
+                t0 = np.int64(prof[j + 2, p, 0]) - np.int64(prof[j, p, 0])
+                t1 = np.int64(prof[j + 2, p, 1]) - np.int64(prof[j, p, 1])
+                t2 = np.int64(prof[j + 2, p, 2]) - np.int64(prof[j, p, 2])
+                dot = t0 * f0 + t1 * f1 + t2 * f2
+                if not ((abs(t0) + abs(t1)) + abs(t2) > st and dot > 0
+                        and 4 * dot * dot > (t0 * t0 + t1 * t1 + t2 * t2) * (f0 * f0 + f1 * f1 + f2 * f2)):
+                    break
+                run += 1
+            qo = i0 + max(run + 1, 4)
+            for r in range(nb):
+                q = min(max(e + r - i0, 0), k - 1)
+                for c in range(3):
+                    band[r, c] = _F32(prof[q, p, c])
+            mk = marker[p]
+            # Coarse coverage between band rows i0 - 3 and qo.
+            r0 = band[i0 - 3, 0] - band[qo, 0]
+            r1 = band[i0 - 3, 1] - band[qo, 1]
+            r2 = band[i0 - 3, 2] - band[qo, 2]
+            along = (r0 * g0 + r1 * g1) + r2 * g2
+            if not mk:
+                along = _F32(0.0)
+            s0, s1, s2 = r0 - along * g0, r1 - along * g1, r2 - along * g2
+            norm = max((r0 * s0 + r1 * s1) + r2 * s2, _K_ONE)
+            cref = (band[qo, 0] * s0 + band[qo, 1] * s1) + band[qo, 2] * s2
+            for r in range(nb):
+                g[r] = (((band[r, 0] * s0 + band[r, 1] * s1) + band[r, 2] * s2) - cref) / norm
+            pure, nearly = -k, -k
+            for r in range(i0):
+                if g[r] >= _K_PURE_IN:
+                    pure = r
+                if g[r] >= _K_FLAT_IN:
+                    nearly = r
+            a = pure if pure >= nearly - 2 else nearly
+            pure_out, nearly_out = k, k
+            for r in range(nb - 1, i0, -1):
+                if abs(g[r]) <= _K_PURE:
+                    pure_out = r
+                if g[r] <= _K_FLAT:
+                    nearly_out = r
+            b = min(pure_out, nearly_out + 2)
+            ok = (found and a >= 1 and b <= nb - 2 and e + a - i0 >= 0
+                  and e + b - i0 < min(seen[p], k - 1))
+            if not ok:
+                a, b = i0 - 1, i0 + 1
+            j_a = a - i0
+            # References: the two pixels before the window, the two after it (the nearer alone if they differ).
+            split_in = ((abs(band[a, 0] - band[a - 1, 0]) + abs(band[a, 1] - band[a - 1, 1]))
+                        + abs(band[a, 2] - band[a - 1, 2])) > st
+            split_out = ((abs(band[b, 0] - band[b + 1, 0]) + abs(band[b, 1] - band[b + 1, 1]))
+                         + abs(band[b, 2] - band[b + 1, 2])) > st
+            if split_in:
+                in0, in1, in2 = band[a, 0], band[a, 1], band[a, 2]
+            else:
+                in0 = _K_HALF * (band[a, 0] + band[a - 1, 0])
+                in1 = _K_HALF * (band[a, 1] + band[a - 1, 1])
+                in2 = _K_HALF * (band[a, 2] + band[a - 1, 2])
+            if split_out:
+                o0, o1, o2 = band[b, 0], band[b, 1], band[b, 2]
+            else:
+                o0 = _K_HALF * (band[b, 0] + band[b + 1, 0])
+                o1 = _K_HALF * (band[b, 1] + band[b + 1, 1])
+                o2 = _K_HALF * (band[b, 2] + band[b + 1, 2])
+            sp0, sp1, sp2 = in0 - o0, in1 - o1, in2 - o2
+            if not ((abs(sp0) + abs(sp1)) + abs(sp2)) > st:
+                ok = False
+            along = (sp0 * g0 + sp1 * g1) + sp2 * g2
+            if not mk:
+                along = _F32(0.0)
+            dc0, dc1, dc2 = sp0 - along * g0, sp1 - along * g1, sp2 - along * g2  # _direction(span)
+            nv = max((sp0 * dc0 + sp1 * dc1) + sp2 * dc2, _K_ONE)
+            v0, v1, v2 = dc0 / nv, dc1 / nv, dc2 / nv
+            if far_marker:
+                un = max(np.sqrt((sp0 * sp0 + sp1 * sp1) + sp2 * sp2), _K_EPS_UNIT)
+                u0, u1, u2 = sp0 / un, sp1 / un, sp2 / un
+                third = False
+                for rr in range(b - 1, b + 2):  # a third colour in the window's last pixel or the references
+                    q0, q1, q2 = band[rr, 0] - o0, band[rr, 1] - o1, band[rr, 2] - o2
+                    pr = (q0 * u0 + q1 * u1) + q2 * u2
+                    if ((q0 * q0 + q1 * q1) + q2 * q2) - pr * pr > _K_THIRD:
+                        third = True
+                dy = (sp0 * _K_L0 + sp1 * _K_L1) + sp2 * _K_L2
+                wy = dy / _K_LUMA_ERR
+                wy = wy * wy
+                wc = ((dc0 * dc0 + dc1 * dc1) + dc2 * dc2) / _K_CHROMA_ERR2
+                w = wy / ((wy + wc) + _K_EPS_W) if (mk and far[p] and not third) else _F32(0.0)
+                dyn = dy if abs(dy) > _K_DY_MIN else _K_ONE
+                w1 = _K_ONE - w
+                v0 = w1 * v0 + (w * _K_L0) / dyn
+                v1 = w1 * v1 + (w * _K_L1) / dyn
+                v2 = w1 * v2 + (w * _K_L2) / dyn
+            c = (o0 * v0 + o1 * v1) + o2 * v2
+            for r in range(nb):
+                h[r] = ((band[r, 0] * v0 + band[r, 1] * v1) + band[r, 2] * v2) - c
+            if any_side:
+                slope = _F32(0.0)
+                if side[p]:
+                    acc = _K_X[0] * h[min(max(a - 3, 0), nb - 1)]
+                    for t in range(1, 4):
+                        acc = acc + _K_X[t] * h[min(max(a - 3 + t, 0), nb - 1)]
+                    slope = min(max(acc / _K_FIVE, -_K_SLOPE), _K_SLOPE)
+                cover = 0.0
+                for r in range(a + 1, b):
+                    cover += np.float64(h[r]) / max(1.0 + np.float64(slope) * (np.float64(r - a) + 0.5), 0.5)
+            else:
+                cover32 = _F32(0.0)
+                for r in range(a + 1, b):
+                    cover32 += h[r]
+                cover = np.float64(cover32)
+            if ok and cover > -0.5 and cover < b - a - 0.5:
+                out[p] = np.float64(e + j_a + 1) + cover
+            else:
+                out[p] = np.nan
     return out
 
 
-def _profiles_loop(src, src_cols, side, r0):  # pragma: no cover - compiled; the same as _profiles
-    height = src.shape[0]
-    ks, ns = side.shape[0], side.shape[1]
-    n = len(src_cols)
+def _measure_inputs_loop(src, src_cols, cols, row, cls, a, b, col_cls, r0, top_valid, bot_valid, table,
+                         n_markers):  # pragma: no cover - compiled; the same as _measure_inputs
+    width, height = cls.shape[0], src.shape[0]
+    m, n = a.shape[0], cols.shape[0]
+    ks, ns = SIDE_DEPTH + EDGE_BAND[1] + 4, 2 * m
+    n_prof = ns + 2 * n
+    s = np.empty(ns, np.int64)
+    start = np.zeros(n_prof, np.int64)
+    seen = np.empty(n_prof, np.int64)
+    is_marker = np.empty(n_prof, np.bool_)
+    far = np.zeros(n_prof, np.bool_)
+    side = np.zeros(n_prof, np.bool_)
+    ends = np.full(n_prof, -1, np.int64)
     k = max(r0 + 1, height - r0, ks)
-    prof = np.empty((k, ns + 2 * n, 3), np.int16)
-    for i in range(k):
-        t = min(i, ks - 1)
-        for p in range(ns):
+    prof = np.empty((k, n_prof, 3), np.int16)
+    for p in range(ns):  # the sides: along the horizon row, outwards
+        r = p % m
+        depth = min(SIDE_DEPTH, (b[r] - a[r]) // 2)
+        out = -1 if p < m else 1
+        s[p] = a[r] + depth if p < m else b[r] - depth
+        start[p] = depth - 2
+        run_marker = cls[a[r]] < n_markers
+        is_marker[p] = run_marker
+        far[p] = True
+        side[p] = True
+        if run_marker:
+            ends[p] = depth
+        seen[p] = ks - 1
+        for i in range(ks):
+            col = s[p] + out * i
+            at = min(max(col, 0), width - 1)
+            if seen[p] == ks - 1 and not (col >= 0 and col < width and cls[at] != _INVALID):
+                seen[p] = i - 1
             for c in range(3):
-                prof[i, p, c] = side[t, p, c]
-        y_up, y_down = max(r0 - i, 0), min(r0 + i, height - 1)
-        for q in range(n):
-            u = src_cols[q]
+                prof[i, p, c] = row[at, c]
+        for i in range(ks, k):  # padded with its last pixel
             for c in range(3):
-                prof[i, ns + q, c] = np.int16(src[y_up, u, c]) * HORIZON_ROWS
-                prof[i, ns + n + q, c] = np.int16(src[y_down, u, c]) * HORIZON_ROWS
-    return prof
+                prof[i, p, c] = prof[ks - 1, p, c]
+    for q in range(n):  # the columns: up and down from the horizon row
+        u = src_cols[q]
+        up, down = ns + q, ns + n + q
+        seen[up] = r0 - top_valid[cols[q]]
+        seen[down] = bot_valid[cols[q]] - r0
+        is_marker[up] = is_marker[down] = col_cls[q] < n_markers
+        far[up] = True
+        for i in range(k):
+            y_up, y_down = max(r0 - i, 0), min(r0 + i, height - 1)
+            for c in range(3):
+                prof[i, up, c] = np.int16(src[y_up, u, c]) * HORIZON_ROWS
+                prof[i, down, c] = np.int16(src[y_down, u, c]) * HORIZON_ROWS
+        if col_cls[q] >= n_markers:
+            continue
+        for p in (up, down):  # where the marker's class ends: two pixels in a row of another class
+            end = k
+            for i in range(k - 2):
+                gone = True
+                for j in (i + 1, i + 2):
+                    q0, q1, q2 = (prof[j, p, 0] // HORIZON_ROWS, prof[j, p, 1] // HORIZON_ROWS,
+                                  prof[j, p, 2] // HORIZON_ROWS)
+                    if table[((q0 >> 3) << 10) | ((q1 >> 3) << 5) | (q2 >> 3)] == col_cls[q]:
+                        gone = False
+                if gone:
+                    end = i
+                    break
+            ends[p] = end
+    return s, prof, start, seen, is_marker, far, side, ends
 
 
 def _classify_loop(row, table, valid_row):  # pragma: no cover - compiled; the same as DepthEstimator._classify
@@ -1046,27 +1167,6 @@ def _run_table_loop(cls):  # pragma: no cover - compiled; the same as _run_table
     return first, last, left, right, touch_left, touch_right
 
 
-def _class_ends_loop(prof, table, col_cls, n_markers):  # pragma: no cover - compiled; DepthEstimator._class_ends
-    k, n = prof.shape[0], prof.shape[1]
-    out = np.full(n, -1, np.int64)
-    for p in range(n):
-        c = col_cls[p]
-        if c >= n_markers:
-            continue
-        end = k
-        for i in range(k - 2):
-            gone = True
-            for r in (i + 1, i + 2):
-                q0, q1, q2 = prof[r, p, 0] // HORIZON_ROWS, prof[r, p, 1] // HORIZON_ROWS, prof[r, p, 2] // HORIZON_ROWS
-                if table[((q0 >> 3) << 10) | ((q1 >> 3) << 5) | (q2 >> 3)] == c:
-                    gone = False
-            if gone:
-                end = i
-                break
-        out[p] = end
-    return out
-
-
 def _background_mean_loop(row, cls):  # pragma: no cover - compiled; the mean of _grey_axis
     count = 0
     total = np.zeros(3, np.float64)
@@ -1078,28 +1178,22 @@ def _background_mean_loop(row, cls):  # pragma: no cover - compiled; the mean of
     return count, total / max(count, 1)
 
 
-_edge_length_compiled = compiled(_edge_length_loop)
-_profiles_compiled = compiled(_profiles_loop)
+_edges_compiled = compiled(_edges_loop)
+_measure_inputs_compiled = compiled(_measure_inputs_loop)
 _classify_compiled = compiled(_classify_loop)
 _run_table_compiled = compiled(_run_table_loop)
 _background_mean_compiled = compiled(_background_mean_loop)
-_class_ends_compiled = compiled(_class_ends_loop)
 
 
-def _profiles_fast(src: np.ndarray, src_cols: np.ndarray, side: np.ndarray, r0: int) -> np.ndarray:
-    """:func:`_profiles` by the compiled loop where numba is installed (the same pixels)."""
-    if _profiles_compiled is None:
-        return _profiles(src, src_cols, side, r0)
-    return _profiles_compiled(src, src_cols.astype(np.int64), np.ascontiguousarray(side, dtype=np.int16), int(r0))
-
-
-def _edge_length_fast(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: np.ndarray,
-                      grey: np.ndarray, *, far: np.ndarray, extrapolate: np.ndarray, last: np.ndarray,
-                      step: np.ndarray) -> np.ndarray:
-    """:func:`_edge_length` by the compiled loop where numba is installed (the same numbers)."""
-    if _edge_length_compiled is None:
-        return _edge_length(prof, start, seen, marker, grey, far=far, extrapolate=extrapolate, last=last, step=step)
-    return _edge_length_compiled(np.ascontiguousarray(prof), start.astype(np.int64), seen.astype(np.int64),
-                                 marker.astype(np.bool_), grey.astype(np.float32), far.astype(np.bool_),
-                                 extrapolate.astype(np.bool_), last.astype(np.int64), step.astype(np.float32),
-                                 bool(far.any() and marker.any()), bool(extrapolate.any()))
+def _measure_inputs_fast(src: np.ndarray, src_cols: np.ndarray, cols: np.ndarray, row: np.ndarray,
+                         cls: np.ndarray, a: np.ndarray, b: np.ndarray, col_cls: np.ndarray, r0: int,
+                         top_valid: np.ndarray, bot_valid: np.ndarray, table: np.ndarray,
+                         n_markers: int) -> tuple[np.ndarray, ...]:
+    """:func:`_measure_inputs` by the compiled loop where numba is installed (the same arrays)."""
+    if _measure_inputs_compiled is None:
+        return _measure_inputs(src, src_cols, cols, row, cls, a, b, col_cls, r0, top_valid, bot_valid, table,
+                               n_markers)
+    i64 = np.int64
+    return _measure_inputs_compiled(src, src_cols.astype(i64), cols.astype(i64), np.ascontiguousarray(row),
+                                    cls.astype(i64), a, b, col_cls.astype(i64), int(r0), top_valid.astype(i64),
+                                    bot_valid.astype(i64), table, int(n_markers))

@@ -1,9 +1,9 @@
 """The estimator's compiled path (numba) gives the detections of its numpy path.
 
 On the frames of scripts/bench_perception.py (its speed scenes and points of its accuracy sweep, ideal,
-distorted and under the ``realistic`` preset) and on the random scenes of the property tests, every
-edge length of the compiled loop equals numpy's within 1e-6 px (NaN where numpy's is NaN), and every
-detection within 1e-6 m; without numba the package falls back to the numpy path.
+distorted and under the ``realistic`` preset) and on the random scenes of the property tests, the
+compiled loops' profiles and flags equal numpy's, every edge length equals numpy's within 1e-6 px (NaN
+where numpy's is NaN), and every detection within 1e-6 m; without numba the package falls back to the numpy path.
 """
 
 from __future__ import annotations
@@ -31,8 +31,8 @@ import bench_perception as bench  # noqa: E402
 REALISTIC = ImagingSpec(**PRESETS["realistic"])
 TOL_M = 1e-6
 # The estimator's compiled loops (None: its numpy code runs).
-COMPILED = ("_edge_length_compiled", "_profiles_compiled", "_classify_compiled", "_run_table_compiled",
-            "_background_mean_compiled", "_class_ends_compiled")
+COMPILED = ("_edges_compiled", "_measure_inputs_compiled", "_classify_compiled", "_run_table_compiled",
+            "_background_mean_compiled")
 
 
 @pytest.fixture
@@ -52,26 +52,34 @@ def reference(monkeypatch):
 def _compare(estimator, image, reference, pan: float = 0.0) -> int:
     """Estimate ``image`` both ways; assert the same edges and detections. Returns the detections' count."""
     calls = []
-    edge_length_fast = est_mod._edge_length_fast
+    edges, measure_inputs = est_mod.DepthEstimator._edges, est_mod._measure_inputs_fast
 
-    def spy(prof, start, seen, marker, grey, *, far, extrapolate, last, step):
-        out = edge_length_fast(prof, start, seen, marker, grey, far=far, extrapolate=extrapolate, last=last,
-                               step=step)
-        calls.append((out.copy(), est_mod._edge_length(prof, start, seen, marker, grey, far=far,
-                                                       extrapolate=extrapolate, last=last, step=step)))
+    def spy_inputs(*args):  # the compiled inputs, and numpy's from the same arguments
+        out = measure_inputs(*args)
+        calls.append(("inputs", out, est_mod._measure_inputs(*args)))
+        return out
+
+    def spy_edges(self, prof, start, seen, marker, grey, far, side, ends):
+        out = edges(self, prof, start, seen, marker, grey, far, side, ends)
+        calls.append(("edges", out.copy(), est_mod._edges(prof, start, seen, marker, grey, far, side, ends,
+                                                          self._table, self._n_markers)))
         return out
 
     reference(True)
     slow = estimator.estimate(image, pan)
     reference(False)
-    est_mod._edge_length_fast, fast_fn = spy, edge_length_fast
-    try:
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(est_mod, "_measure_inputs_fast", spy_inputs)
+        mp.setattr(est_mod.DepthEstimator, "_edges", spy_edges)
         fast = estimator.estimate(image, pan)
-    finally:
-        est_mod._edge_length_fast = fast_fn
-    for got, want in calls:
-        np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
-        np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-6)
+    for kind, got, want in calls:
+        if kind == "inputs":  # integers and flags: the same values
+            for g, w in zip(got, want):
+                np.testing.assert_array_equal(g, w)
+        else:
+            np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+            np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-6)
+    assert {kind for kind, _, _ in calls} == ({"inputs", "edges"} if calls else set())
     assert [(d.kind, d.robot_id) for d in fast] == [(d.kind, d.robot_id) for d in slow]
     for f, s in zip(fast, slow):
         assert abs(f.range_m - s.range_m) <= TOL_M
