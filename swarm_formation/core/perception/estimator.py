@@ -88,7 +88,7 @@ class MarkerModel:
     radius_m: float
 
 
-@dataclass
+@dataclass(slots=True)
 class _Run:
     """One object's columns on the horizon row (canvas columns)."""
 
@@ -802,10 +802,12 @@ def _dot(pixels: np.ndarray, vec: np.ndarray) -> np.ndarray:
 
 
 def _line_fit_at(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Per row of ``x``, ``y`` (n, k): the least-squares line through the points, at x = 0.
+    """Per row of ``x``, ``y`` (n, k) float64: the least-squares line through the points, at x = 0.
 
     NaN where any y is NaN (an edge left the image).
     """
+    if _line_fit_compiled is not None and x.shape[1] < 8:  # numpy sums fewer than 8 in order, as the loop
+        return _line_fit_compiled(np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64))
     xm, ym = x.mean(axis=1), y.mean(axis=1)
     dx = x - xm[:, None]
     var = (dx * dx).sum(axis=1)
@@ -1167,6 +1169,26 @@ def _run_table_loop(cls):  # pragma: no cover - compiled; the same as _run_table
     return first, last, left, right, touch_left, touch_right
 
 
+def _line_fit_loop(x, y):  # pragma: no cover - compiled; the same as _line_fit_at
+    n, k = x.shape[0], x.shape[1]
+    out = np.empty(n, np.float64)
+    for i in range(n):
+        sx, sy = x[i, 0], y[i, 0]
+        for j in range(1, k):
+            sx += x[i, j]
+            sy += y[i, j]
+        xm, ym = sx / k, sy / k
+        dx = x[i, 0] - xm
+        var, cov = dx * dx, dx * (y[i, 0] - ym)
+        for j in range(1, k):
+            dx = x[i, j] - xm
+            var += dx * dx
+            cov += dx * (y[i, j] - ym)
+        slope = cov / max(var, 1e-12) if var > 0 else 0.0
+        out[i] = ym - slope * xm
+    return out
+
+
 def _background_mean_loop(row, cls):  # pragma: no cover - compiled; the mean of _grey_axis
     count = 0
     total = np.zeros(3, np.float64)
@@ -1180,6 +1202,7 @@ def _background_mean_loop(row, cls):  # pragma: no cover - compiled; the mean of
 
 _edges_compiled = compiled(_edges_loop)
 _measure_inputs_compiled = compiled(_measure_inputs_loop)
+_line_fit_compiled = compiled(_line_fit_loop)
 _classify_compiled = compiled(_classify_loop)
 _run_table_compiled = compiled(_run_table_loop)
 _background_mean_compiled = compiled(_background_mean_loop)

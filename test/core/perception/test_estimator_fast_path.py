@@ -31,8 +31,8 @@ import bench_perception as bench  # noqa: E402
 REALISTIC = ImagingSpec(**PRESETS["realistic"])
 TOL_M = 1e-6
 # The estimator's compiled loops (None: its numpy code runs).
-COMPILED = ("_edges_compiled", "_measure_inputs_compiled", "_classify_compiled", "_run_table_compiled",
-            "_background_mean_compiled")
+COMPILED = ("_edges_compiled", "_measure_inputs_compiled", "_line_fit_compiled", "_classify_compiled",
+            "_run_table_compiled", "_background_mean_compiled")
 
 
 @pytest.fixture
