@@ -144,6 +144,8 @@ class WorldNode(Node):
         mode = "lock-step" if self.lockstep else f"real time x{self.driver.rate:g}"
         self.get_logger().info(f"scenario {sc.name!r}: {len(ids)} robots, {self.sensing} sensing, {mode}, "
                                f"duration {sc.timing.duration_s:g} s, seed {sc.seed}")
+        if self.stepper.camera:  # while the robots start: not on the first frame (the loops' first call)
+            self.world.renderer.warm_up()
 
     @staticmethod
     def _scenario(v: dict):

@@ -28,6 +28,7 @@ from itertools import accumulate
 import cv2
 import numpy as np
 
+from swarm_formation.core.compiled import compiled
 from swarm_formation.core.perception.camera import Canvas, PinholeCamera
 from swarm_formation.core.perception.imaging import (
     IDEAL,
@@ -187,6 +188,16 @@ class Renderer:
             noisy = img + rng.normal(0.0, noise_std, img.shape).astype(np.float32)
             img = np.clip(noisy + 0.5, 0, 255).astype(np.uint8)
         return img
+
+    def warm_up(self) -> None:
+        """Draw one frame of a robot straight ahead (through the whole sensor stage), so that the compiled
+        loops are loaded before the first real frame: numba's first call in a process costs most of a
+        second of CPU. It draws with a generator of its own: the camera's is left as it was."""
+        if not self._robots:
+            return
+        xy = np.full((len(self._robots), 2), -1e3)
+        xy[0] = (1.0, 0.0)
+        self.render(np.zeros(2), 0.0, xy, None, np.random.default_rng(0), ego_velocity=(0.1, 0.0, 0.5))
 
     def _backdrop_at(self, cam_xy: np.ndarray, cam_yaw_world: float) -> np.ndarray:
         """A fresh canvas with the background seen from this pose."""
@@ -366,6 +377,10 @@ class Renderer:
             shade = (1.0 - SHADING) + SHADING * (chord / radius)
         colors = (per_col[:, 7:10] * shade[:, None]).astype(np.float32)
         colors_u8 = np.rint(colors).astype(np.uint8)
+        if _paint_compiled is not None:  # the same pixels, by a compiled loop, object by object in this order
+            _paint_compiled(img, u.astype(np.int64), y_top, y_bot, h_cov, colors, colors_u8,
+                            np.array(starts, dtype=np.int64))
+            return
         # Per column: the pixel rows holding the top and bottom edges; rows between are fully covered.
         j_top = np.floor(y_top + 0.5).astype(np.int64)
         j_bot = np.ceil(y_bot - 0.5).astype(np.int64)
@@ -623,3 +638,54 @@ def _farther_first(p: tuple, q: tuple) -> int:
     else:
         sp, sq = dp, dq
     return -1 if sp > sq else (1 if sp < sq else 0)
+
+
+_F32 = np.float32
+_K_HALF, _K_ZERO, _K_ONE = _F32(0.5), _F32(0.0), _F32(1.0)
+_K_EDGE = _F32(1.0 - 1e-6)  # numpy compares the float32 coverage with this constant cast to float32
+
+
+def _paint_loop(img, u, y_top, y_bot, h_cov, colors, colors_u8, starts):  # pragma: no cover - compiled
+    """Renderer._draw's blending of its cylinders' columns into ``img``, one object after another in the
+    order of ``starts`` (its levels' order): the same float32 arithmetic in the same order, so the
+    same pixels. Objects of one level share no column, and an object's blended pixels and its plain
+    fill never overlap, so blending object by object gives what numpy's level by level does."""
+    hgt = img.shape[0]
+    big = np.int64(1) << 40
+    for k in range(len(starts) - 1):
+        c0, c1 = starts[k], starts[k + 1]
+        t_hi, b_lo = -big, big  # rows m0..m1 covered in every inner column: a plain fill
+        for i in range(c0, c1):
+            if not h_cov[i] < _K_EDGE:
+                t_hi = max(t_hi, np.int64(np.floor(y_top[i] + _K_HALF)))
+                b_lo = min(b_lo, np.int64(np.ceil(y_bot[i] - _K_HALF)))
+        for i in range(c0, c1):
+            j_top, j_bot = np.int64(np.floor(y_top[i] + _K_HALF)), np.int64(np.ceil(y_bot[i] - _K_HALF))
+            split = (not h_cov[i] < _K_EDGE) and t_hi + 2 <= b_lo
+            col = u[i]
+            for part in range(2):
+                if part == 0:
+                    lo, hi = max(j_top, 0), min(t_hi if split else j_bot, hgt - 1)
+                elif split:
+                    lo, hi = max(b_lo, 0), min(j_bot, hgt - 1)
+                else:
+                    break
+                for row in range(lo, hi + 1):
+                    rowf = _F32(row)
+                    cover = min(max(min(rowf + _K_HALF, y_bot[i]) - max(rowf - _K_HALF, y_top[i]), _K_ZERO), _K_ONE)
+                    cover = cover * h_cov[i]
+                    keep = _K_ONE - cover
+                    for c in range(3):
+                        paint = cover * colors[i, c] + _K_HALF
+                        img[row, col, c] = np.uint8(_F32(img[row, col, c]) * keep + paint)
+        k0 = c0 + (1 if h_cov[c0] < _K_EDGE else 0)
+        k1 = c1 - (1 if h_cov[c1 - 1] < _K_EDGE else 0)
+        m0, m1 = max(t_hi + 1, 0), min(b_lo - 1, hgt - 1)
+        if k1 > k0 and m1 >= m0:
+            for row in range(m0, m1 + 1):
+                for i in range(k0, k1):
+                    for c in range(3):
+                        img[row, u[i], c] = colors_u8[i, c]
+
+
+_paint_compiled = compiled(_paint_loop)
