@@ -327,16 +327,14 @@ class DepthEstimator:
             m1, m2 = (np.ascontiguousarray(mp.take(cols, axis=1)) for mp in self._maps)
             src, src_cols = cv2.remap(image, m1, m2, cv2.INTER_LINEAR), np.arange(n)
         r0 = self._row
-        s, prof, start, seen, is_marker, far, side, ends = _measure_inputs_fast(
+        s, prof, start, seen, is_marker, far, side, ends, crossed = _measure_inputs_fast(
             src, src_cols, cols, row, cls, a, b, col_cls, r0, self._top_valid, self._bot_valid, self._table,
-            self._n_markers)
+            self._n_markers, int(self._rows[0]), int(self._rows[-1]))
         length = self._edges(prof, start, seen, is_marker, grey, far, side, ends)
         # A column whose object does not cover all the rows the runs were classified on (a far object
         # whose edge reaches the horizon under a tilted mount) has no edges to measure from there.
-        crossed = np.flatnonzero(np.abs(src[self._rows[-1]].take(src_cols, axis=0).astype(np.int16)
-                                        - src[self._rows[0]].take(src_cols, axis=0)).sum(axis=1) > EDGE_CONTRAST)
-        length[2 * m + crossed] = np.nan
-        length[2 * m + n + crossed] = np.nan
+        if crossed.any():
+            length[2 * m:] = np.where(np.concatenate((crossed, crossed)), np.nan, length[2 * m:])
         # A side whose edge is not found in its profile keeps its run's end, as classified.
         for run, s_left, s_right, l_left, l_right in zip(runs, s[:m].tolist(), s[m:].tolist(), length[:m].tolist(),
                                                          length[m:2 * m].tolist()):
@@ -614,13 +612,16 @@ def _edges(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: np.nda
 
 def _measure_inputs(src: np.ndarray, src_cols: np.ndarray, cols: np.ndarray, row: np.ndarray, cls: np.ndarray,
                     a: np.ndarray, b: np.ndarray, col_cls: np.ndarray, r0: int, top_valid: np.ndarray,
-                    bot_valid: np.ndarray, table: np.ndarray, n_markers: int) -> tuple[np.ndarray, ...]:
+                    bot_valid: np.ndarray, table: np.ndarray, n_markers: int, row_a: int,
+                    row_b: int) -> tuple[np.ndarray, ...]:
     """What :meth:`DepthEstimator._edges` measures, for runs ``a..b`` (their first and last columns on the
     class row ``cls``) and the canvas columns ``cols`` (objects of class ``col_cls``, read from ``src`` at
     ``src_cols``): the side profiles' first columns ``s`` (left sides, then right sides), and per profile
     (left sides, right sides, columns up, columns down) its pixels (:func:`_profiles`), the index its
     edge is sought from, the last index the image shows, whether it is a marker's, whether its background
-    is far, whether it is a side, and where its marker's class ends (:func:`_class_ends`).
+    is far, whether it is a side, and where its marker's class ends (:func:`_class_ends`); and per column
+    whether it changes by more than EDGE_CONTRAST between the rows ``row_a`` and ``row_b`` (its object does
+    not cover all the rows the runs were classified on).
 
     A side's profile runs outwards along the horizon row ``row`` from SIDE_DEPTH pixels inside its run
     (or its middle); a column's two run up and down from the horizon row ``r0``.
@@ -646,7 +647,9 @@ def _measure_inputs(src: np.ndarray, src_cols: np.ndarray, cols: np.ndarray, row
     # Where each marker's class ends in its profiles: the sides' from the runs, the columns' classified here.
     ends = np.concatenate((np.where(np.tile(run_marker, 2), np.tile(depth, 2), -1),
                            _class_ends(prof[:, 2 * m:], table, np.tile(col_cls, 2), n_markers)))
-    return s, prof, start, seen, is_marker, far, side, ends
+    crossed = np.abs(src[row_b].take(src_cols, axis=0).astype(np.int16)
+                     - src[row_a].take(src_cols, axis=0)).sum(axis=1) > EDGE_CONTRAST
+    return s, prof, start, seen, is_marker, far, side, ends, crossed
 
 
 def _class_ends(prof: np.ndarray, table: np.ndarray, col_cls: np.ndarray, n_markers: int) -> np.ndarray:
@@ -1042,7 +1045,7 @@ def _edges_loop(prof, start, seen, marker, grey, far, side, ends, table,
 
 
 def _measure_inputs_loop(src, src_cols, cols, row, cls, a, b, col_cls, r0, top_valid, bot_valid, table,
-                         n_markers):  # pragma: no cover - compiled; the same as _measure_inputs
+                         n_markers, row_a, row_b):  # pragma: no cover - compiled; the same as _measure_inputs
     width, height = cls.shape[0], src.shape[0]
     m, n = a.shape[0], cols.shape[0]
     ks, ns = SIDE_DEPTH + EDGE_BAND[1] + 4, 2 * m
@@ -1054,6 +1057,7 @@ def _measure_inputs_loop(src, src_cols, cols, row, cls, a, b, col_cls, r0, top_v
     far = np.zeros(n_prof, np.bool_)
     side = np.zeros(n_prof, np.bool_)
     ends = np.full(n_prof, -1, np.int64)
+    crossed = np.zeros(n, np.bool_)
     k = max(r0 + 1, height - r0, ks)
     prof = np.empty((k, n_prof, 3), np.int16)
     for p in range(ns):  # the sides: along the horizon row, outwards
@@ -1086,6 +1090,10 @@ def _measure_inputs_loop(src, src_cols, cols, row, cls, a, b, col_cls, r0, top_v
         seen[down] = bot_valid[cols[q]] - r0
         is_marker[up] = is_marker[down] = col_cls[q] < n_markers
         far[up] = True
+        change = 0
+        for c in range(3):
+            change += abs(np.int64(src[row_b, u, c]) - np.int64(src[row_a, u, c]))
+        crossed[q] = change > EDGE_CONTRAST
         for i in range(k):
             y_up, y_down = max(r0 - i, 0), min(r0 + i, height - 1)
             for c in range(3):
@@ -1106,7 +1114,7 @@ def _measure_inputs_loop(src, src_cols, cols, row, cls, a, b, col_cls, r0, top_v
                     end = i
                     break
             ends[p] = end
-    return s, prof, start, seen, is_marker, far, side, ends
+    return s, prof, start, seen, is_marker, far, side, ends, crossed
 
 
 def _classify_loop(row, table, valid_row):  # pragma: no cover - compiled; the same as DepthEstimator._classify
@@ -1211,12 +1219,12 @@ _background_mean_compiled = compiled(_background_mean_loop)
 def _measure_inputs_fast(src: np.ndarray, src_cols: np.ndarray, cols: np.ndarray, row: np.ndarray,
                          cls: np.ndarray, a: np.ndarray, b: np.ndarray, col_cls: np.ndarray, r0: int,
                          top_valid: np.ndarray, bot_valid: np.ndarray, table: np.ndarray,
-                         n_markers: int) -> tuple[np.ndarray, ...]:
+                         n_markers: int, row_a: int, row_b: int) -> tuple[np.ndarray, ...]:
     """:func:`_measure_inputs` by the compiled loop where numba is installed (the same arrays)."""
     if _measure_inputs_compiled is None:
         return _measure_inputs(src, src_cols, cols, row, cls, a, b, col_cls, r0, top_valid, bot_valid, table,
-                               n_markers)
+                               n_markers, row_a, row_b)
     i64 = np.int64
     return _measure_inputs_compiled(src, src_cols.astype(i64), cols.astype(i64), np.ascontiguousarray(row),
                                     cls.astype(i64), a, b, col_cls.astype(i64), int(r0), top_valid.astype(i64),
-                                    bot_valid.astype(i64), table, int(n_markers))
+                                    bot_valid.astype(i64), table, int(n_markers), int(row_a), int(row_b))
