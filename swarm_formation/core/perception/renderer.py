@@ -215,7 +215,9 @@ class Renderer:
             left = -d[:, 0] * s + d[:, 1] * c
             views = [(math.hypot(f, l), math.atan2(l, f), b)
                      for f, l, b in zip(fwd.tolist(), left.tolist(), bodies)]
-            views = [v for v in views if v[0] > v[2].radius_m and _in_front(v[1], v[2].radius_m / v[0])]
+            # (dist, bearing, body, angular half width), for those in front of the camera.
+            views = [(*v, math.asin(v[2].radius_m / v[0])) for v in views if v[0] > v[2].radius_m]
+            views = [v for v in views if _in_front(v[1], v[3])]
             # Painter's order, far to near: exact for disjoint cylinders (see _farther_first).
             self._draw(img, sorted(views, key=cmp_to_key(_farther_first)), cam_yaw_world)
         return img
@@ -321,8 +323,9 @@ class Renderer:
         taus = t_exp * (np.arange(n) / (n - 1) - 0.5)
         return [(cam_xy + tau * np.array([vx, vy]), cam_yaw_world + tau * wz) for tau in taus.tolist()]
 
-    def _draw(self, img: np.ndarray, views: list[tuple[float, float, _Body]], cam_yaw_world: float) -> None:
-        """Blend cylinders (dist m, bearing rad, body), in this order, into the canvas ``img``.
+    def _draw(self, img: np.ndarray, views: list[tuple[float, float, _Body, float]], cam_yaw_world: float) -> None:
+        """Blend cylinders (dist m, bearing rad, body, angular half width rad), in this order, into the canvas
+        ``img``.
 
         The per-column silhouettes of all objects are computed in one vectorised
         pass; each object then touches only its own region of interest.
@@ -330,8 +333,7 @@ class Renderer:
         fx, fy, cx, cy = self.camera.fx, self.camera.fy, self._cx, self._cy
         hgt, wid = img.shape[:2]
         spans, params = [], []
-        for dist, bearing, body in views:
-            alpha = math.asin(body.radius_m / dist)
+        for dist, bearing, body, alpha in views:
             # Edge columns of the silhouette (image u grows to the right, bearings to the left).
             hi, lo = bearing + alpha, bearing - alpha
             u_left = max(cx - fx * math.tan(hi) if hi < math.pi / 2 else -math.inf, -0.5)
@@ -457,8 +459,9 @@ class Renderer:
         views = []
         for f, lt, body in zip(fwd.tolist(), left.tolist(), bodies):
             dist, bearing = math.hypot(f, lt), math.atan2(lt, f)
-            front = dist > body.radius_m and _in_front(bearing, body.radius_m / dist)
-            alpha = math.asin(body.radius_m / dist) if front else 0.0
+            alpha = math.asin(body.radius_m / dist) if dist > body.radius_m else 0.0
+            front = dist > body.radius_m and _in_front(bearing, alpha)
+            alpha = alpha if front else 0.0
             views.append((dist, bearing, body, front, bearing - alpha, bearing + alpha))
         fx, cx = self.camera.fx, self.camera.cx
         limit = 0.5 * math.pi - 1e-6
@@ -611,9 +614,9 @@ def _background(height: int, width: int, horizon_row: float) -> np.ndarray:
     return np.ascontiguousarray(np.broadcast_to(np.rint(col)[:, None, :], (height, width, 3)).astype(np.uint8))
 
 
-def _in_front(bearing: float, sin_alpha: float) -> bool:
-    """True when some of the cylinder's bearings lie in front of the camera."""
-    return abs(bearing) - math.asin(sin_alpha) < math.pi / 2 - 1e-9
+def _in_front(bearing: float, alpha: float) -> bool:
+    """True when some of the cylinder's bearings (``bearing`` +- ``alpha``) lie in front of the camera."""
+    return abs(bearing) - alpha < math.pi / 2 - 1e-9
 
 
 def _near_distance(dist: float, bearing: float, radius: float, theta: float) -> float:
@@ -623,14 +626,13 @@ def _near_distance(dist: float, bearing: float, radius: float, theta: float) -> 
 
 
 def _farther_first(p: tuple, q: tuple) -> int:
-    """Order two views (dist, bearing, body) far to near.
+    """Order two views (dist, bearing, body, angular half width) far to near.
 
     Centre distance orders disjoint circles that do not overlap in bearing well
     enough (any order is right); where they overlap, compare the near-side
     distances along a shared ray, which is exact for disjoint cylinders.
     """
-    (dp, bp, op), (dq, bq, oq) = p, q
-    ap, aq = math.asin(op.radius_m / dp), math.asin(oq.radius_m / dq)
+    (dp, bp, op, ap), (dq, bq, oq, aq) = p, q
     lo, hi = max(bp - ap, bq - aq), min(bp + ap, bq + aq)
     if lo < hi:
         mid = 0.5 * (lo + hi)
