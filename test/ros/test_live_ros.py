@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import GUARD_S, NEAR, Launch, short_fig5
+from conftest import GUARD_S, Launch, short_fig5
 
 pytest.importorskip("rclpy")
 websockets = pytest.importorskip("websockets")
@@ -92,7 +92,10 @@ def test_live_view_streams_what_the_bag_holds_and_changes_nothing(tmp_path, doma
     from swarm_formation.recording.bag_video import track_from_bag
     from swarm_formation.recording.bagio import BagMessage, deserialize, iter_messages
 
-    scenario = short_fig5(tmp_path, duration_s=GUARD_S, shift=NEAR)
+    # A goal about 0.85 m off (some 9 s of sim time): the world does not wait for the live view, whose
+    # subscriptions match some time after the run starts; with the goal NEAR (2.6 s of sim, under a second of
+    # wall on a quiet machine) the view had seen 5 ground-truth frames when the run ended.
+    scenario = short_fig5(tmp_path, duration_s=GUARD_S, shift=(0.8, 0.3))
     out = tmp_path / "out"
     run = Launch("--config", str(scenario), "--out", str(out), "--domain-id", str(domain_id), "--live",
                  "--live-port", "0", "--no-analysis")
