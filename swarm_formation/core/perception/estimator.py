@@ -311,11 +311,9 @@ class DepthEstimator:
         """Every edge of the frame in one pass: the runs' sides on the horizon row (set in ``runs``) and
         the top and bottom (canvas rows, NaN where not seen) of the object in each of ``cols``.
 
-        A side's profile runs outwards along the horizon row from SIDE_DEPTH pixels inside its run
-        (or its middle); a column's two run up and down from the horizon row. Above the horizon the
-        background is the far wall, on the horizon row the far floor and wall; below it, the floor
-        at the object's foot. A marker's edge is sought near where its class ends in the profile
-        (:meth:`_edges`).
+        The profiles are :func:`_measure_inputs`'. Above the horizon the background is the far wall, on
+        the horizon row the far floor and wall; below it, the floor at the object's foot. A marker's edge
+        is sought near where its class ends in the profile (:func:`_edges`).
         """
         grey = _grey_axis(row, cls)
         a = np.array([r.first for r in runs], dtype=np.int64)
@@ -330,7 +328,7 @@ class DepthEstimator:
         s, prof, start, seen, is_marker, far, side, ends, crossed = _measure_inputs_fast(
             src, src_cols, cols, row, cls, a, b, col_cls, r0, self._top_valid, self._bot_valid, self._table,
             self._n_markers, int(self._rows[0]), int(self._rows[-1]))
-        length = self._edges(prof, start, seen, is_marker, grey, far, side, ends)
+        length = _edges_fast(prof, start, seen, is_marker, grey, far, side, ends, self._table, self._n_markers)
         # A column whose object does not cover all the rows the runs were classified on (a far object
         # whose edge reaches the horizon under a tilted mount) has no edges to measure from there.
         if crossed.any():
@@ -341,15 +339,6 @@ class DepthEstimator:
             run.u_left = run.first - 0.5 if math.isnan(l_left) else s_left + 0.5 - l_left
             run.u_right = run.last + 0.5 if math.isnan(l_right) else s_right - 0.5 + l_right
         return r0 + 0.5 - length[2 * m:2 * m + n], r0 - 0.5 + length[2 * m + n:]
-
-    def _edges(self, prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: np.ndarray, grey: np.ndarray,
-               far: np.ndarray, side: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """:func:`_edges` of these profiles, by the compiled loop where numba is installed (the same lengths)."""
-        if _edges_compiled is None:
-            return _edges(prof, start, seen, marker, grey, far, side, ends, self._table, self._n_markers)
-        return _edges_compiled(np.ascontiguousarray(prof), start.astype(np.int64), seen.astype(np.int64),
-                               marker.astype(np.bool_), grey.astype(np.float32), far.astype(np.bool_),
-                               side.astype(np.bool_), ends.astype(np.int64), self._table, int(self._n_markers))
 
     def _resolve_occlusions(self, runs: list[_Run], depths: list[dict[str, tuple[float, float]]]) -> None:
         """Where two runs touch, the nearer object's side is free and the farther one's hidden."""
@@ -614,7 +603,7 @@ def _measure_inputs(src: np.ndarray, src_cols: np.ndarray, cols: np.ndarray, row
                     a: np.ndarray, b: np.ndarray, col_cls: np.ndarray, r0: int, top_valid: np.ndarray,
                     bot_valid: np.ndarray, table: np.ndarray, n_markers: int, row_a: int,
                     row_b: int) -> tuple[np.ndarray, ...]:
-    """What :meth:`DepthEstimator._edges` measures, for runs ``a..b`` (their first and last columns on the
+    """What :func:`_edges` measures, for runs ``a..b`` (their first and last columns on the
     class row ``cls``) and the canvas columns ``cols`` (objects of class ``col_cls``, read from ``src`` at
     ``src_cols``): the side profiles' first columns ``s`` (left sides, then right sides), and per profile
     (left sides, right sides, columns up, columns down) its pixels (:func:`_profiles`), the index its
@@ -878,12 +867,13 @@ def _edges_loop(prof, start, seen, marker, grey, far, side, ends, table,
                 at = ends[p]
                 if not (at >= 0 and np.isnan(out[p]) and at < k - SIDE_REACH - 1):
                     continue
+                beyond = at + SIDE_REACH + 1
                 across = 0
                 for c in range(3):
-                    across += abs(np.int32(prof[at + SIDE_REACH + 1, p, c]) - np.int32(prof[max(at - 2, 0), p, c]))
+                    across += abs(np.int32(prof[beyond, p, c]) - np.int32(prof[max(at - 2, 0), p, c]))
                 low = np.float32(max(WEAK_STEP * across, WEAK_STEP_MIN * HORIZON_ROWS))
-                q0, q1, q2 = (prof[at + SIDE_REACH + 1, p, 0] // HORIZON_ROWS, prof[at + SIDE_REACH + 1, p, 1]
-                              // HORIZON_ROWS, prof[at + SIDE_REACH + 1, p, 2] // HORIZON_ROWS)
+                q0, q1, q2 = (prof[beyond, p, 0] // HORIZON_ROWS, prof[beyond, p, 1] // HORIZON_ROWS,
+                              prof[beyond, p, 2] // HORIZON_ROWS)
                 beyond_cls = table[((q0 >> 3) << 10) | ((q1 >> 3) << 5) | (q2 >> 3)]
                 if low < _K_STEP and (beyond_cls < 0 or beyond_cls >= n_markers):
                     kept.append(p)
@@ -898,8 +888,7 @@ def _edges_loop(prof, start, seen, marker, grey, far, side, ends, table,
                     lasts[p] = k
             todo = np.array(kept, np.int64)
         # As the numpy path, which measures each stage's profiles as one block: its flags are the block's.
-        far_marker, any_side = False, False
-        any_far, any_marker = False, False
+        any_far = any_marker = any_side = False
         for p in todo:
             any_far = any_far or far[p]
             any_marker = any_marker or marker[p]
@@ -1225,6 +1214,19 @@ def _measure_inputs_fast(src: np.ndarray, src_cols: np.ndarray, cols: np.ndarray
         return _measure_inputs(src, src_cols, cols, row, cls, a, b, col_cls, r0, top_valid, bot_valid, table,
                                n_markers, row_a, row_b)
     i64 = np.int64
-    return _measure_inputs_compiled(src, src_cols.astype(i64), cols.astype(i64), np.ascontiguousarray(row),
-                                    cls.astype(i64), a, b, col_cls.astype(i64), int(r0), top_valid.astype(i64),
-                                    bot_valid.astype(i64), table, int(n_markers), int(row_a), int(row_b))
+    return _measure_inputs_compiled(src, src_cols.astype(i64, copy=False), cols.astype(i64, copy=False),
+                                    np.ascontiguousarray(row), cls.astype(i64, copy=False), a, b,
+                                    col_cls.astype(i64, copy=False), int(r0), top_valid.astype(i64, copy=False),
+                                    bot_valid.astype(i64, copy=False), table, int(n_markers), int(row_a), int(row_b))
+
+
+def _edges_fast(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: np.ndarray, grey: np.ndarray,
+                far: np.ndarray, side: np.ndarray, ends: np.ndarray, table: np.ndarray, n_markers: int) -> np.ndarray:
+    """:func:`_edges` by the compiled loop where numba is installed (the same lengths)."""
+    if _edges_compiled is None:
+        return _edges(prof, start, seen, marker, grey, far, side, ends, table, n_markers)
+    i64, b1 = np.int64, np.bool_
+    return _edges_compiled(np.ascontiguousarray(prof), start.astype(i64, copy=False), seen.astype(i64, copy=False),
+                           marker.astype(b1, copy=False), grey.astype(np.float32, copy=False),
+                           far.astype(b1, copy=False), side.astype(b1, copy=False), ends.astype(i64, copy=False),
+                           table, int(n_markers))

@@ -52,17 +52,16 @@ def reference(monkeypatch):
 def _compare(estimator, image, reference, pan: float = 0.0) -> int:
     """Estimate ``image`` both ways; assert the same edges and detections. Returns the detections' count."""
     calls = []
-    edges, measure_inputs = est_mod.DepthEstimator._edges, est_mod._measure_inputs_fast
+    edges, measure_inputs = est_mod._edges_fast, est_mod._measure_inputs_fast
 
     def spy_inputs(*args):  # the compiled inputs, and numpy's from the same arguments
         out = measure_inputs(*args)
         calls.append(("inputs", out, est_mod._measure_inputs(*args)))
         return out
 
-    def spy_edges(self, prof, start, seen, marker, grey, far, side, ends):
-        out = edges(self, prof, start, seen, marker, grey, far, side, ends)
-        calls.append(("edges", out.copy(), est_mod._edges(prof, start, seen, marker, grey, far, side, ends,
-                                                          self._table, self._n_markers)))
+    def spy_edges(*args):
+        out = edges(*args)
+        calls.append(("edges", out.copy(), est_mod._edges(*args)))
         return out
 
     reference(True)
@@ -70,7 +69,7 @@ def _compare(estimator, image, reference, pan: float = 0.0) -> int:
     reference(False)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(est_mod, "_measure_inputs_fast", spy_inputs)
-        mp.setattr(est_mod.DepthEstimator, "_edges", spy_edges)
+        mp.setattr(est_mod, "_edges_fast", spy_edges)
         fast = estimator.estimate(image, pan)
     for kind, got, want in calls:
         if kind == "inputs":  # integers and flags: the same values
