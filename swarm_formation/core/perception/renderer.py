@@ -143,6 +143,8 @@ class Renderer:
                                    self.mount_height_m, seed) if imaging.textured else None)
         self._sensor = (SensorStage(imaging, camera.width, camera.height, camera.cx, camera.cy)
                         if imaging.sensor else None)
+        self._scratch: np.ndarray | None = None  # render's reuse: the kept canvas and the box its last frame drew
+        self._dirty: tuple[int, int, int, int] | None = None
         self._rng = np.random.default_rng([seed, 29])  # sensor noise when the caller gives no generator
         self._floor_near_m = self.mount_height_m * camera.fy / max(canvas.height - 0.5 - self._cy, 1.0)
 
@@ -150,7 +152,8 @@ class Renderer:
 
     def render(self, cam_xy: np.ndarray, cam_yaw_world: float, robot_xy: np.ndarray,
                exclude_index: int | None = None, rng: np.random.Generator | None = None,
-               noise_std: float = 0.0, ego_velocity: Sequence[float] | None = None) -> np.ndarray:
+               noise_std: float = 0.0, ego_velocity: Sequence[float] | None = None,
+               reuse: bool = False) -> np.ndarray:
         """One camera frame.
 
         Parameters
@@ -163,6 +166,10 @@ class Renderer:
         noise_std : additive Gaussian pixel noise of this std (intensity levels), if ``rng`` is given.
         ego_velocity : (vx, vy, wz) of the camera, world frame (m/s, m/s, rad/s), over the exposure
             (motion blur, ``imaging.exposure_time_ms``); None: still.
+        reuse : draw into a canvas the renderer keeps, and return it: the frame is valid until the next
+            call with ``reuse`` (for callers that are done with a frame before they ask for the next, as the
+            in-process simulator's estimators are). The same pixels as a fresh frame, without writing a
+            whole new image: only what the last frame drew is put back.
 
         Returns
         -------
@@ -177,7 +184,9 @@ class Renderer:
         cam_xy = np.asarray(cam_xy, dtype=float)
         poses = self._exposure(cam_xy, cam_yaw_world, ego_velocity, bodies, centres)
         if len(poses) == 1:
-            img = self._scene(self._backdrop_at(cam_xy, cam_yaw_world), cam_xy, cam_yaw_world, bodies, centres)
+            kept = reuse and self._backdrop is None
+            canvas = self._scratch_canvas() if kept else self._backdrop_at(cam_xy, cam_yaw_world)
+            img = self._scene(canvas, cam_xy, cam_yaw_world, bodies, centres)
         else:
             img = self._motion_blurred(poses, bodies, centres)
         if self._distort is not None:
@@ -198,6 +207,16 @@ class Renderer:
         xy = np.full((len(self._robots), 2), -1e3)
         xy[0] = (1.0, 0.0)
         self.render(np.zeros(2), 0.0, xy, None, np.random.default_rng(0), ego_velocity=(0.1, 0.0, 0.5))
+
+    def _scratch_canvas(self) -> np.ndarray:
+        """The kept canvas with the plain background again where the last frame drew (render's ``reuse``)."""
+        if self._scratch is None:
+            self._scratch = self._background.copy()
+        elif self._dirty is not None:
+            r0, r1, c0, c1 = self._dirty
+            self._scratch[r0:r1, c0:c1] = self._background[r0:r1, c0:c1]
+        self._dirty = None
+        return self._scratch
 
     def _backdrop_at(self, cam_xy: np.ndarray, cam_yaw_world: float) -> np.ndarray:
         """A fresh canvas with the background seen from this pose."""
@@ -356,6 +375,16 @@ class Renderer:
         counts = [i1 - i0 + 1 for i0, i1, _ in spans]
         starts = [0, *accumulate(counts)]
         table = np.array([params[n] for n in order])
+        if _columns_compiled is not None and _paint_compiled is not None:  # the same pixels, by compiled loops
+            starts_i = np.array(starts, dtype=np.int64)
+            u_i, h_cov, y_top, y_bot, colors, n_fwd, n_left = _columns_compiled(
+                table, starts_i, cx, fx, fy, cy, self.mount_height_m, self.imaging.shaded)
+            if self.imaging.shaded:
+                shade = lambert_shade(n_fwd, n_left, cam_yaw_world, self.imaging)
+                colors = (np.repeat(table[:, 7:10], counts, axis=0) * shade[:, None]).astype(np.float32)
+            self._note_drawn(img, spans, y_top, y_bot)
+            _paint_compiled(img, u_i, y_top, y_bot, h_cov, colors, np.rint(colors).astype(np.uint8), starts_i)
+            return
         table[:, 0] -= starts[:-1]  # column = this + index into the concatenated columns
         per_col = np.repeat(table, counts, axis=0)
         u = per_col[:, 0] + np.arange(starts[-1])
@@ -370,6 +399,7 @@ class Renderer:
         y_top = cy - fy * (height - self.mount_height_m) / z_near
         y_bot = cy + fy * self.mount_height_m / z_near
         y_top, y_bot = y_top.astype(np.float32), y_bot.astype(np.float32)
+        self._note_drawn(img, spans, y_top, y_bot)
         if self.imaging.shaded:  # under the scene's light: the surface normal at the near point
             near = dist * np.cos(delta) - chord
             shade = lambert_shade((near * np.cos(theta) - dist * np.cos(bearing)) / radius,
@@ -379,10 +409,6 @@ class Renderer:
             shade = (1.0 - SHADING) + SHADING * (chord / radius)
         colors = (per_col[:, 7:10] * shade[:, None]).astype(np.float32)
         colors_u8 = np.rint(colors).astype(np.uint8)
-        if _paint_compiled is not None:  # the same pixels, by a compiled loop, object by object in this order
-            _paint_compiled(img, u.astype(np.int64), y_top, y_bot, h_cov, colors, colors_u8,
-                            np.array(starts, dtype=np.int64))
-            return
         # Per column: the pixel rows holding the top and bottom edges; rows between are fully covered.
         j_top = np.floor(y_top + 0.5).astype(np.int64)
         j_bot = np.ceil(y_bot - 0.5).astype(np.int64)
@@ -431,6 +457,16 @@ class Renderer:
             pixels[pix[a:b]] = blended.view(_PIXEL).reshape(-1)
             n = m
 
+
+    def _note_drawn(self, img: np.ndarray, spans: list, y_top: np.ndarray, y_bot: np.ndarray) -> None:
+        """Remember the rows and columns this frame draws into when ``img`` is the kept canvas (render's
+        ``reuse``), to put the background back there before the next frame."""
+        if img is not self._scratch:
+            return
+        hgt = img.shape[0]
+        r0 = max(int(math.floor(float(y_top.min()) + 0.5)), 0)
+        r1 = min(int(math.ceil(float(y_bot.max()) - 0.5)), hgt - 1) + 1
+        self._dirty = (r0, r1, min(sp[0] for sp in spans), max(sp[1] for sp in spans) + 1) if r1 > r0 else None
 
     # ------------------------------------------------------------------ ground truth
 
@@ -647,6 +683,46 @@ _K_HALF, _K_ZERO, _K_ONE = _F32(0.5), _F32(0.0), _F32(1.0)
 _K_EDGE = _F32(1.0 - 1e-6)  # numpy compares the float32 coverage with this constant cast to float32
 
 
+def _columns_loop(table, starts, cx, fx, fy, cy, mount, shaded):  # pragma: no cover - compiled
+    """Renderer._draw's per-column geometry of its cylinders, object ``k`` = row ``k`` of ``table``
+    (first column, u_left, u_right, dist, bearing, radius, height, colour) over columns
+    ``starts[k]..starts[k+1]``: each column's pixel column, horizontal coverage, top and bottom rows
+    and colour (unshaded; shaded: the surface normal at the near point, for ``lambert_shade``). The
+    same float64 arithmetic in numpy's order, so the same numbers where the transcendental functions
+    are the C library's (numpy's are, but on CPUs with AVX-512, where they may differ in the last
+    bit; the float32 rows and coverage would almost never notice)."""
+    n = starts[-1]
+    u = np.empty(n, np.int64)
+    h_cov, y_top, y_bot = np.empty(n, np.float32), np.empty(n, np.float32), np.empty(n, np.float32)
+    colors = np.empty((n, 3), np.float32)
+    n_fwd, n_left = np.empty(n if shaded else 0), np.empty(n if shaded else 0)
+    bottom_scale, unshaded = fy * mount, 1.0 - SHADING
+    for k in range(len(starts) - 1):
+        i0, u_left, u_right, dist, bearing, radius, height = table[k, 0], table[k, 1], table[k, 2], \
+            table[k, 3], table[k, 4], table[k, 5], table[k, 6]
+        for i in range(starts[k], starts[k + 1]):
+            uf = i0 + np.float64(i - starts[k])
+            a, b = max(uf - 0.5, u_left), min(uf + 0.5, u_right)
+            u[i] = np.int64(uf)
+            h_cov[i] = np.float32(b - a)
+            theta = -math.atan((0.5 * (a + b) - cx) / fx)
+            delta = theta - bearing
+            r_sin = dist * math.sin(delta)
+            chord = math.sqrt(max(radius * radius - r_sin * r_sin, 0.0))
+            near = dist * math.cos(delta) - chord
+            z_near = max(near * math.cos(theta), _MIN_FORWARD)
+            y_top[i] = np.float32(cy - fy * (height - mount) / z_near)
+            y_bot[i] = np.float32(cy + bottom_scale / z_near)
+            if shaded:
+                n_fwd[i] = (near * math.cos(theta) - dist * math.cos(bearing)) / radius
+                n_left[i] = (near * math.sin(theta) - dist * math.sin(bearing)) / radius
+            else:
+                shade = unshaded + SHADING * (chord / radius)
+                for c in range(3):
+                    colors[i, c] = np.float32(table[k, 7 + c] * shade)
+    return u, h_cov, y_top, y_bot, colors, n_fwd, n_left
+
+
 def _paint_loop(img, u, y_top, y_bot, h_cov, colors, colors_u8, starts):  # pragma: no cover - compiled
     """Renderer._draw's blending of its cylinders' columns into ``img``, one object after another in the
     order of ``starts`` (its levels' order): the same float32 arithmetic in the same order, so the
@@ -691,3 +767,4 @@ def _paint_loop(img, u, y_top, y_bot, h_cov, colors, colors_u8, starts):  # prag
 
 
 _paint_compiled = compiled(_paint_loop)
+_columns_compiled = compiled(_columns_loop) if _paint_compiled is not None else None

@@ -173,7 +173,7 @@ def _perception_lane(conn, sc: Scenario, rids: list[int]) -> None:
                     continue
                 n = index[rid]
                 yaw_world, yaw_body = views[rid]
-                image = render_camera(renderer, sc, poses, applied[n], n, yaw_world, rngs[rid])
+                image = render_camera(renderer, sc, poses, applied[n], n, yaw_world, rngs[rid], reuse=True)
                 out[rid], err = guarded_estimate(estimators[rid], image, yaw_body, t_k)
                 if err:
                     failed[rid] = err

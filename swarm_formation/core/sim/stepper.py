@@ -71,9 +71,12 @@ class FrameStepper:
         return self.world.frame_dropped(robot_id, k)
 
     def sensing(self, robot_id: int, t_s: float) -> np.ndarray | list[Detection]:
-        """What robot ``robot_id`` senses now: its camera frame (HxWx3 BGR), or its ideal detections at ``t_s``."""
+        """What robot ``robot_id`` senses now: its camera frame (HxWx3 BGR), or its ideal detections at ``t_s``.
+
+        A camera frame is valid until the next call: the renderer draws every frame into one kept canvas
+        (its callers, the in-process simulator and the world node, estimate or serialize it at once)."""
         if self.camera:
-            return self.world.render(robot_id)
+            return self.world.render(robot_id, reuse=True)
         return self.world.ideal_detections(robot_id, t_s)
 
     def command(self, robot_id: int, cmd_body, t_k: float, camera_yaw_body: float | None = None) -> None:

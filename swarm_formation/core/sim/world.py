@@ -346,11 +346,13 @@ class World:
             self._renderer = build_renderer(self.scenario)
         return self._renderer
 
-    def render(self, robot_id: int) -> np.ndarray:
-        """The robot's camera frame now (HxWx3 uint8 BGR). Draws pixel noise from that camera's generator."""
+    def render(self, robot_id: int, reuse: bool = False) -> np.ndarray:
+        """The robot's camera frame now (HxWx3 uint8 BGR). Draws pixel noise from that camera's generator.
+        ``reuse``: a frame valid only until the next one is rendered, for a caller done with it by then
+        (no new image written each frame: ``Renderer.render``)."""
         n = self.index[robot_id]
         return render_camera(self.renderer, self.scenario, self.poses, self.applied[n], n,
-                             self.camera_yaw_world(robot_id), self.rngs[robot_id])
+                             self.camera_yaw_world(robot_id), self.rngs[robot_id], reuse)
 
     def ideal_detections(self, robot_id: int, stamp_s: float) -> list[Detection]:
         """Geometric detections of what is inside the camera's field of view (no occlusion).
@@ -396,11 +398,13 @@ def build_renderer(sc: Scenario):
 
 
 def render_camera(renderer, sc: Scenario, poses: np.ndarray, cmd_body: np.ndarray, n: int,
-                  cam_yaw_world: float, rng: np.random.Generator) -> np.ndarray:
+                  cam_yaw_world: float, rng: np.random.Generator, reuse: bool = False) -> np.ndarray:
     """Robot row ``n``'s camera frame: all robots at ``poses`` (M, 3), robot n moving with its applied
-    command ``cmd_body`` over the exposure (motion blur), noise from the camera's generator ``rng``."""
+    command ``cmd_body`` over the exposure (motion blur), noise from the camera's generator ``rng``.
+    ``reuse``: the renderer's kept canvas, valid until its next frame (``Renderer.render``)."""
     return renderer.render(poses[n, :2], cam_yaw_world, poses[:, :2], exclude_index=n, rng=rng,
-                           noise_std=sc.camera.noise_std, ego_velocity=camera_velocity(sc, poses[n], cmd_body))
+                           noise_std=sc.camera.noise_std, ego_velocity=camera_velocity(sc, poses[n], cmd_body),
+                           reuse=reuse)
 
 
 def camera_velocity(sc: Scenario, pose: np.ndarray, cmd_body: np.ndarray) -> tuple[float, float, float]:

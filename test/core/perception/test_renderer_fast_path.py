@@ -1,9 +1,10 @@
 """The renderer's compiled loops (numba) draw the pixels of its numpy path, byte for byte.
 
-``_paint_loop`` (the cylinders' columns blended into the canvas) and the sensor stage's one-pass gain,
-noise and quantisation, on random scenes: robots and obstacles near and far, cut by the image sides,
-top and bottom, hiding one another, one or two columns wide; ideal, shaded, distorted and under the
-``realistic`` preset with the camera moving (many sub-frames).
+``_columns_loop`` (the cylinders' per-column geometry), ``_paint_loop`` (their columns blended into the
+canvas) and the sensor stage's one-pass gain, noise and quantisation, on random scenes: robots and
+obstacles near and far, cut by the image sides, top and bottom, hiding one another, one or two columns
+wide; ideal, shaded, distorted and under the ``realistic`` preset with the camera moving (many
+sub-frames). And the kept canvas of ``render(reuse=True)``: the same pixels as a fresh frame.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ CASES = {
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_compiled_loops_draw_numpys_pixels(case: str, monkeypatch) -> None:
     loops = {(renderer_mod, "_paint_compiled"): renderer_mod._paint_compiled,
+             (renderer_mod, "_columns_compiled"): renderer_mod._columns_compiled,
              (imaging_mod, "_sensor_noise_compiled"): imaging_mod._sensor_noise_compiled}
     assert None not in loops.values(), "numba is not importable (an install requirement): nothing to compare"
     distortion, spec = CASES[case]
@@ -72,9 +74,37 @@ def test_warm_up_calls_the_compiled_loops_and_changes_no_frame(monkeypatch) -> N
     ren = Renderer(PinholeCamera.from_spec(SC.camera), SC.camera.mount_height_m, SC.robots, [], SC.obstacle_height_m,
                    SC.obstacle_color_bgr, imaging=REALISTIC, seed=SC.seed)
     called = set()
-    for mod, name in ((renderer_mod, "_paint_compiled"), (imaging_mod, "_sensor_noise_compiled")):
+    for mod, name in ((renderer_mod, "_paint_compiled"), (renderer_mod, "_columns_compiled"),
+                      (imaging_mod, "_sensor_noise_compiled")):
         fn = getattr(mod, name)
         monkeypatch.setattr(mod, name, lambda *a, _n=name, _f=fn: (called.add(_n), _f(*a))[1])
     ren.warm_up()
-    assert called == {"_paint_compiled", "_sensor_noise_compiled"}
+    assert called == {"_paint_compiled", "_columns_compiled", "_sensor_noise_compiled"}
     np.testing.assert_array_equal(ren.render(np.zeros(2), 0.0, xy, None, None, ego_velocity=(0.2, 0.0, 0.3)), before)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_reused_canvas_draws_fresh_frames_pixels(case: str) -> None:
+    """``render(reuse=True)`` draws into one kept canvas, putting back only what the last frame drew: the
+    same pixels as a fresh frame, frame after frame (near robots filling the image, far ones, none)."""
+    distortion, spec = CASES[case]
+    cam = PinholeCamera(SC.camera.width_px, SC.camera.height_px, SC.camera.K,
+                        SC.camera.D if distortion is None else distortion)
+    obstacles = [(np.array([1.2, 0.5]), 0.15), (np.array([3.0, -1.0]), 0.05)]
+    ren = Renderer(cam, SC.camera.mount_height_m, SC.robots, obstacles, SC.obstacle_height_m,
+                   SC.obstacle_color_bgr, imaging=spec, seed=SC.seed)
+    rng = np.random.default_rng(7)
+    kept = []
+    for k in range(30):
+        robot_xy = np.column_stack([rng.uniform(-0.3, 3.0, 4), rng.uniform(-1.5, 1.5, 4)])
+        if k % 7 == 3:
+            robot_xy[:] = -50.0  # nothing but the obstacles, if in view
+        yaw = float(rng.uniform(-3.2, 3.2)) if k % 5 else 0.0
+        seed = int(rng.integers(1 << 30))
+        fresh = ren.render(np.zeros(2), yaw, robot_xy, None, np.random.default_rng(seed), ego_velocity=(0.2, 0.0, 0.8))
+        reused = ren.render(np.zeros(2), yaw, robot_xy, None, np.random.default_rng(seed), ego_velocity=(0.2, 0.0, 0.8),
+                            reuse=True)
+        np.testing.assert_array_equal(reused, fresh, err_msg=f"frame {k}")
+        kept.append(reused)
+    if spec == IDEAL and distortion is None:  # nothing after the canvas: the frame returned is the canvas itself
+        assert all(img is kept[0] for img in kept)
