@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from swarm_formation.core.compiled import compiled
 from swarm_formation.core.geometry import compose, relative_pose, world_to_frame, wrap_angle
 from swarm_formation.core.perception.detections import OBSTACLE, ROBOT, Detection, from_range_bearing
 from swarm_formation.core.scenario import Scenario
@@ -72,6 +73,50 @@ def integrate_poses(poses: np.ndarray, cmds_body: np.ndarray, dt: float, kinemat
     x2 = np.where(straight, x + v * c * dt, x + v / w_safe * (np.sin(th2) - s))
     y2 = np.where(straight, y + v * s * dt, y - v / w_safe * (np.cos(th2) - c))
     return np.stack([x2, y2, wrap_angle(th2) if len(th2) else th2], axis=1)
+
+
+def _integrate_loop(poses, cmds_body, dt, unicycle):  # pragma: no cover - compiled
+    """:func:`integrate_poses` in place for the robots whose command is not zero: the same float64
+    arithmetic in numpy's order (sin and cos the C library's, as numpy's are but on CPUs with AVX-512)."""
+    for n in range(poses.shape[0]):
+        vx, vy, w = cmds_body[n, 0], cmds_body[n, 1], cmds_body[n, 2]
+        if vx == 0.0 and vy == 0.0 and w == 0.0:
+            continue
+        x, y, th = poses[n, 0], poses[n, 1], poses[n, 2]
+        c, s = math.cos(th), math.sin(th)
+        if not unicycle:
+            poses[n, 0] = x + (c * vx - s * vy) * dt
+            poses[n, 1] = y + (s * vx + c * vy) * dt
+            continue
+        th2 = th + w * dt
+        if abs(w) < 1e-9:
+            poses[n, 0] = x + vx * c * dt
+            poses[n, 1] = y + vx * s * dt
+        else:
+            poses[n, 0] = x + vx / w * (math.sin(th2) - s)
+            poses[n, 1] = y - vx / w * (math.cos(th2) - c)
+        wrapped = (th2 + math.pi) % (2.0 * math.pi) - math.pi  # wrap_angle: a float's % rounds as np.mod does
+        poses[n, 2] = wrapped + 2.0 * math.pi if wrapped <= -math.pi else wrapped
+
+
+def _clearances_loop(p, first, second, pair_radii, obstacle_c, obstacle_r, radii):  # pragma: no cover - compiled
+    """World._check_clearances' minima: the least distance between two robots' centres, the least gap
+    between a robot and an obstacle, and whether any pair touches (a gap below zero)."""
+    robot_min, obstacle_min, touching = math.inf, math.inf, False
+    for k in range(len(first)):
+        dist = math.hypot(p[first[k], 0] - p[second[k], 0], p[first[k], 1] - p[second[k], 1])
+        robot_min = min(robot_min, dist)
+        touching = touching or dist - pair_radii[k] < 0
+    for a in range(p.shape[0]):
+        for o in range(len(obstacle_r)):
+            clear = math.hypot(p[a, 0] - obstacle_c[o, 0], p[a, 1] - obstacle_c[o, 1]) - obstacle_r[o] - radii[a]
+            obstacle_min = min(obstacle_min, clear)
+            touching = touching or clear < 0
+    return robot_min, obstacle_min, touching
+
+
+_integrate_compiled = compiled(_integrate_loop)
+_clearances_compiled = compiled(_clearances_loop)
 
 
 def integrate_pose(pose: np.ndarray, cmd_body: np.ndarray, dt: float, kinematics: str) -> np.ndarray:
@@ -211,12 +256,15 @@ class World:
             if t_next <= self.t_s:  # a command is due now; loop to apply it
                 continue
             dt = t_next - self.t_s
-            moving = np.any(self.applied != 0.0, axis=1)
-            if moving.any():
-                before = self.poses.copy() if self._odom else None
-                self.poses[moving] = integrate_poses(self.poses[moving], self.applied[moving], dt, kin)
-                if before is not None:
-                    self._integrate_odometry(before, moving)
+            if _integrate_compiled is not None and not self._odom:  # the same poses, in place, by a compiled loop
+                _integrate_compiled(self.poses, self.applied, dt, kin == Kinematics.UNICYCLE)
+            else:
+                moving = np.any(self.applied != 0.0, axis=1)
+                if moving.any():
+                    before = self.poses.copy() if self._odom else None
+                    self.poses[moving] = integrate_poses(self.poses[moving], self.applied[moving], dt, kin)
+                    if before is not None:
+                        self._integrate_odometry(before, moving)
             if self._pan_rate > 0.0:
                 self._slew_pans(dt)
             self.t_s = t_next
@@ -277,6 +325,13 @@ class World:
 
     def _check_clearances(self) -> None:
         p = self.poses[:, :2]
+        if _clearances_compiled is not None and not self._in_contact:  # the same minima by a compiled loop
+            robot_min, obstacle_min, touching = _clearances_compiled(
+                p, self._pairs[0], self._pairs[1], self._pair_radii, self._obst_c, self._obst_r, self.radii)
+            self.min_robot_distance_m = min(self.min_robot_distance_m, robot_min)
+            self.min_obstacle_clearance_m = min(self.min_obstacle_clearance_m, obstacle_min)
+            if not touching:  # contacts are rare: only then walk the pairs (below)
+                return
         M = len(self.ids)
         if M > 1:
             iu = self._pairs

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import swarm_formation.core.sim.world as world_mod
 from swarm_formation.core.scenario import load_scenario
 from swarm_formation.core.sim.metrics import GoalMonitor, TrajectoryLog, summarize
 from swarm_formation.core.sim.world import World, integrate_pose, integrate_poses
@@ -88,6 +89,42 @@ def test_odometry_starts_at_origin_in_the_start_frame(fig5) -> None:
     w.advance(1.0)
     np.testing.assert_allclose(w.poses[0, :2], [1.732, 0.5], atol=1e-12)  # world: +y
     np.testing.assert_allclose(w.odom(1), [0.5, 0.0, 0.0], atol=1e-12)  # own frame: straight ahead
+
+
+def test_compiled_world_step_gives_numpys_poses_and_clearances_bit_for_bit() -> None:
+    """World.advance's compiled loops (numba: the poses in place, the clearances' minima) against the
+    numpy path, on random poses and commands: still, straight, turning past pi, both kinematics."""
+    assert world_mod._integrate_compiled is not None, "numba is not importable (an install requirement)"
+    rng = np.random.default_rng(11)
+    touched = 0
+    for trial in range(200):
+        m = int(rng.integers(1, 9))
+        poses = rng.uniform(-3, 3, (m, 3))
+        cmds = rng.uniform(-1, 1, (m, 3)) * rng.choice([0.0, 1.0, 5.0], (m, 1))
+        cmds[rng.random(m) < 0.2, 2] = 0.0
+        cmds[rng.random(m) < 0.1, 2] = 1e-10  # a unicycle's straight branch
+        for kin in ("single_integrator", "unicycle"):
+            moving = np.any(cmds != 0.0, axis=1)
+            expect = poses.copy()
+            expect[moving] = integrate_poses(poses[moving], cmds[moving], 0.01 * (1 + trial % 7), kin)
+            got = poses.copy()
+            world_mod._integrate_compiled(got, cmds, 0.01 * (1 + trial % 7), kin == "unicycle")
+            assert got.tobytes() == expect.tobytes(), (trial, kin)
+        radii = rng.uniform(0.03, 0.1, m)
+        pairs = np.triu_indices(m, 1)
+        obstacle_c = rng.uniform(-3, 3, (int(rng.integers(0, 4)), 2))
+        obstacle_r = rng.uniform(0.05, 0.5, len(obstacle_c))
+        robot_min, obstacle_min, touching = world_mod._clearances_compiled(
+            poses[:, :2], pairs[0], pairs[1], radii[pairs[0]] + radii[pairs[1]], obstacle_c, obstacle_r, radii)
+        d = poses[pairs[0], :2] - poses[pairs[1], :2]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        clear = (np.hypot(*np.moveaxis(poses[:, None, :2] - obstacle_c[None], 2, 0)) - obstacle_r[None, :]
+                 - radii[:, None])
+        assert robot_min == (dist.min() if m > 1 else math.inf)
+        assert obstacle_min == (clear.min() if clear.size else math.inf)
+        assert touching == bool(np.any(dist - (radii[pairs[0]] + radii[pairs[1]]) < 0) or np.any(clear < 0))
+        touched += touching
+    assert touched >= 10  # the random poses put robots into one another and into obstacles often enough
 
 
 def test_collisions_are_counted_once_per_contact(fig5) -> None:
