@@ -227,7 +227,7 @@ class RobotController:
 
         objects = self._safety_objects(own)
         safe = laws.collision_safety(v, objects, self.params.safety_distance_m)
-        if np.linalg.norm(safe - v) > SAFETY_STATUS_THRESHOLD_MPS:
+        if laws.norm2(safe - v) > SAFETY_STATUS_THRESHOLD_MPS:
             self.status = Status.SAFETY
         v = laws.saturate(safe, self.params.vbar_mps)
         self.last_desired_velocity_odom = v
@@ -253,7 +253,7 @@ class RobotController:
         # The same obstacle seen again: one centre lies inside the other disk. Distinct
         # obstacles that merely overlap stay apart.
         for o in self._obstacles:
-            if np.linalg.norm(o.center - center) < max(o.radius_m, radius_m):
+            if laws.norm2(o.center - center) < max(o.radius_m, radius_m):
                 n = min(o.sightings, OBSTACLE_AVERAGE_CAP - 1)
                 o.center = (n * o.center + center) / (n + 1)
                 o.radius_m = (n * o.radius_m + radius_m) / (n + 1)
@@ -281,7 +281,7 @@ class RobotController:
         disks = []
         for o in self._obstacles:
             c = o.center - own
-            if np.linalg.norm(target_rel - c) > o.radius_m + grow:
+            if laws.norm2(target_rel - c) > o.radius_m + grow:
                 disks.append((c, o.radius_m + grow))
         return disks
 
@@ -363,9 +363,9 @@ class RobotController:
             v = laws.leader_velocity(target, p, step_s=self._step_s)
             if self._step_s is not None:
                 # The followers see a change of the leader's velocity a frame and the delay late.
-                v = laws.rate_limited(v, self.last_desired_velocity_odom, float(np.linalg.norm(goal_eff)),
+                v = laws.rate_limited(v, self.last_desired_velocity_odom, laws.norm2(goal_eff),
                                       self._leader_dv_max, self._step_s)
-            done = np.linalg.norm(goal_rel) < 2.0 * p.eps_f
+            done = laws.norm2(goal_rel) < 2.0 * p.eps_f
         else:
             (p1, fresh), = neighbour_rel
             # v_1^(2): the derivative of the leader's odom position, from fresh sightings
@@ -375,7 +375,7 @@ class RobotController:
             p1_eff = p1 if ahead is None else self._predicted(p1, ff, ahead)
             v = laws.first_follower_velocity(p1_eff, target, ff, d21, p, fov_branch=self.ff_fov_branch,
                                              step_s=self._step_s)
-            done = (np.linalg.norm(goal_rel) < 2.0 * p.eps_f
+            done = (laws.norm2(goal_rel) < 2.0 * p.eps_f
                     and abs(float(p1 @ p1) - d21**2) < 2.0 * p.eps_k)
         self.status = Status.AVOIDING if blocked else (Status.AT_GOAL if done else Status.MOVING)
         return v
@@ -408,7 +408,7 @@ class RobotController:
         v = laws.ordinary_follower_velocity(p_id_eff, p_id_dot, self.params, step_s=self._step_s)
         if not exact:
             self.status = Status.NO_INTERSECTION
-        elif np.linalg.norm(p_id) < 2.0 * self.params.eps_k:
+        elif laws.norm2(p_id) < 2.0 * self.params.eps_k:
             self.status = Status.IN_FORMATION
         else:
             self.status = Status.MOVING

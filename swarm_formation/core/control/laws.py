@@ -33,7 +33,7 @@ def _vec2(x: np.ndarray | Sequence[float], name: str) -> np.ndarray:
     return v
 
 
-def _norm(v: np.ndarray) -> float:
+def norm2(v: np.ndarray) -> float:
     """``np.linalg.norm`` of a float (2,) vector, bit for bit (it is ``sqrt(v . v)``), without its per-call cost."""
     return math.sqrt(v.dot(v))
 
@@ -55,7 +55,7 @@ def ramp(e: float, eps: float) -> float:
 def unit(x: np.ndarray) -> np.ndarray:
     """``x / ||x||`` (2,); the zero vector when ``x`` is (numerically) zero."""
     x = np.asarray(x, dtype=float)
-    n = _norm(x)
+    n = norm2(x)
     return x / n if n > TINY else np.zeros_like(x)
 
 
@@ -69,7 +69,7 @@ def saturate(v: np.ndarray, vbar: float) -> np.ndarray:
     if vbar < 0:
         raise ValueError(f"saturate: vbar must be >= 0, got {vbar}")
     v = np.asarray(v, dtype=float)
-    n = _norm(v)
+    n = norm2(v)
     return v * (vbar / n) if n > vbar else v.copy()
 
 
@@ -89,7 +89,7 @@ def leader_velocity(p_goal_rel: np.ndarray, params: ControlParams, step_s: float
     the target in one step of that length and no farther (:func:`step_limit`).
     """
     p = _vec2(p_goal_rel, "p_goal_rel")
-    n = _norm(p)
+    n = norm2(p)
     speed = params.sigma_l * params.vbar_mps
     if step_s is not None:
         speed = step_limit(speed, n, step_s)
@@ -138,11 +138,11 @@ def first_follower_velocity(p_leader_rel: np.ndarray, p_goal_rel: np.ndarray, v_
     # The goal ramp multiplies both branches (the paper puts it in the second only):
     # at the goal phi is the angle of a vanishing vector, and the first branch would
     # push the follower off its goal at sigma_f vbar whenever that angle exceeds the FOV.
-    beta_f = ramp(_norm(p2f), params.eps_f)
+    beta_f = ramp(norm2(p2f), params.eps_f)
     side = 1.0 if fov_branch and abs(phi) > params.fov_rad else _sgn(float(p2f @ d_perp))
     v22 = params.sigma_f * vbar * beta_f * side * d_perp
     if step_s is not None:
-        v22 = v22 * (step_limit(params.sigma_f * vbar, _norm(p2f), step_s) / (params.sigma_f * vbar))
+        v22 = v22 * (step_limit(params.sigma_f * vbar, norm2(p2f), step_s) / (params.sigma_f * vbar))
     v = beta * v21 + math.sqrt(max(0.0, 1.0 - beta**2)) * v22 + ff
     return saturate(v, vbar)
 
@@ -174,7 +174,7 @@ def circle_intersection_target(p_j: np.ndarray, p_k: np.ndarray, d_ij: float, d_
     if not (d_ij > 0 and d_ik > 0):
         raise ValueError(f"circle_intersection_target: distances must be > 0, got {d_ij}, {d_ik}")
     base = pk - pj
-    dist = _norm(base)
+    dist = norm2(base)
     if dist <= TINY:
         toward = unit(-pj)
         if not np.any(toward):
@@ -191,7 +191,7 @@ def circle_intersection_target(p_j: np.ndarray, p_k: np.ndarray, d_ij: float, d_
     h = math.sqrt(max(d_ij**2 - a**2, 0.0))  # rounding can make a tangent pair's h^2 slightly negative
     mid = pj + a * u
     up, down = mid + h * perp(u), mid - h * perp(u)
-    return (up if _norm(up) <= _norm(down) else down), True
+    return (up if norm2(up) <= norm2(down) else down), True
 
 
 def ordinary_follower_velocity(p_id_rel: np.ndarray, p_id_dot: np.ndarray, params: ControlParams,
@@ -205,7 +205,7 @@ def ordinary_follower_velocity(p_id_rel: np.ndarray, p_id_dot: np.ndarray, param
     """
     p = _vec2(p_id_rel, "p_id_rel")
     pdot = _vec2(p_id_dot, "p_id_dot")
-    n = _norm(p)
+    n = norm2(p)
     speed = params.vbar_mps if step_s is None else step_limit(params.vbar_mps, n, step_s)
     v = speed * ramp(n, params.eps_k) * unit(p) + pdot
     return saturate(v, params.vbar_mps)
@@ -252,11 +252,11 @@ def rate_limited(v: np.ndarray, v_prev: np.ndarray, goal_dist_m: float, dv_max_m
         raise ValueError(f"rate_limited: needs dv_max_mps > 0, step_s > 0, goal_dist_m >= 0; got {dv_max_mps}, "
                          f"{step_s}, {goal_dist_m}")
     cap = math.sqrt(2.0 * (dv_max_mps / step_s) * goal_dist_m)
-    speed = _norm(v)
+    speed = norm2(v)
     if speed > cap:
         v = v * (cap / speed)
     change = v - v_prev
-    size = _norm(change)
+    size = norm2(change)
     return v_prev + change * (dv_max_mps / size) if size > dv_max_mps else v
 
 
@@ -291,7 +291,16 @@ def segment_intersects_disk(a: np.ndarray, b: np.ndarray, c: np.ndarray, R: floa
     ab = b - a
     L2 = float(ab @ ab)
     t = 0.0 if L2 <= TINY else min(1.0, max(0.0, float((c - a) @ ab) / L2))
-    return _norm(a + t * ab - c) <= R
+    return norm2(a + t * ab - c) <= R
+
+
+def _sight_line_meets_disk(goal: np.ndarray, length2: float, c: np.ndarray, R: float) -> bool:
+    """:func:`segment_intersects_disk` from the agent (the origin) to ``goal``, whose ``goal @ goal`` is
+    ``length2``, for checked 2-vectors: the same numbers (``a`` = 0 drops out exactly) without its checks."""
+    if R < 0:
+        raise ValueError(f"segment_intersects_disk: R must be >= 0, got {R}")
+    t = 0.0 if length2 <= TINY else min(1.0, max(0.0, float(c @ goal) / length2))
+    return norm2(t * goal - c) <= R
 
 
 def los_virtual_target(p_goal_rel: np.ndarray, obstacles: Sequence[tuple[np.ndarray, float]],
@@ -310,8 +319,9 @@ def los_virtual_target(p_goal_rel: np.ndarray, obstacles: Sequence[tuple[np.ndar
     goal = _vec2(p_goal_rel, "p_goal_rel")
     if side is not None and side not in (-1.0, 1.0):
         raise ValueError(f"los_virtual_target: side must be +1, -1 or None, got {side}")
-    origin = np.zeros(2)
-    blocking = [_vec2(c, "obstacle centre") for c, R in obstacles if segment_intersects_disk(origin, goal, c, R)]
+    length2 = float(goal @ goal)
+    disks = [(_vec2(c, "obstacle centre"), R) for c, R in obstacles]
+    blocking = [c for c, R in disks if _sight_line_meets_disk(goal, length2, c, R)]
     if not blocking:
         return goal.copy(), False
     d = perp(unit(goal))
@@ -345,7 +355,7 @@ def unicycle_tracking(v_des: np.ndarray, theta: float, alpha: float, max_w: floa
         raise ValueError(f"unicycle_tracking: max_w must be > 0, got {max_w}")
     if not min_speed >= 0:
         raise ValueError(f"unicycle_tracking: min_speed must be >= 0, got {min_speed}")
-    speed = _norm(vd)
+    speed = norm2(vd)
     if speed <= max(TINY, min_speed):
         return 0.0, 0.0
     err = wrap_angle(theta - math.atan2(vd[1], vd[0]))
@@ -365,10 +375,10 @@ def _near_objects(others: Sequence[tuple[np.ndarray, float]], safety_distance: f
     near = []
     for p, radius_sum in others:
         p = _vec2(p, "object position")
-        n = unit(p)
-        gap = _norm(p) - radius_sum
-        if gap < safety_distance and np.any(n):
-            near.append((n, 1.0 if gap <= 0 else 1.0 - gap / safety_distance))
+        dist = norm2(p)
+        gap = dist - radius_sum
+        if gap < safety_distance and dist > TINY:  # unit(p) is zero otherwise: no direction to limit
+            near.append((p / dist, 1.0 if gap <= 0 else 1.0 - gap / safety_distance))
     return near
 
 
