@@ -519,7 +519,7 @@ def _grey_axis(row: np.ndarray, cls: np.ndarray) -> np.ndarray:
         mean = row[bg].mean(axis=0) if count else None
     if count < 16:
         return np.full(3, 1.0 / math.sqrt(3.0), dtype=np.float32)
-    return (mean / max(float(np.linalg.norm(mean)), 1e-6)).astype(np.float32)
+    return (mean / max(math.sqrt(mean.dot(mean)), 1e-6)).astype(np.float32)  # np.linalg.norm's bits, cheaper
 
 
 def _run_table(cls: np.ndarray) -> tuple[np.ndarray, ...]:

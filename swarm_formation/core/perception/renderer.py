@@ -377,13 +377,15 @@ class Renderer:
         table = np.array([params[n] for n in order])
         if _columns_compiled is not None and _paint_compiled is not None:  # the same pixels, by compiled loops
             starts_i = np.array(starts, dtype=np.int64)
-            u_i, h_cov, y_top, y_bot, colors, n_fwd, n_left = _columns_compiled(
+            u_i, h_cov, y_top, y_bot, colors, colors_u8, n_fwd, n_left, top, bottom = _columns_compiled(
                 table, starts_i, cx, fx, fy, cy, self.mount_height_m, self.imaging.shaded)
             if self.imaging.shaded:
                 shade = lambert_shade(n_fwd, n_left, cam_yaw_world, self.imaging)
                 colors = (np.repeat(table[:, 7:10], counts, axis=0) * shade[:, None]).astype(np.float32)
-            self._note_drawn(img, spans, y_top, y_bot)
-            _paint_compiled(img, u_i, y_top, y_bot, h_cov, colors, np.rint(colors).astype(np.uint8), starts_i)
+                colors_u8 = np.rint(colors).astype(np.uint8)
+            if img is self._scratch:
+                self._note_drawn(hgt, spans, top, bottom)
+            _paint_compiled(img, u_i, y_top, y_bot, h_cov, colors, colors_u8, starts_i)
             return
         table[:, 0] -= starts[:-1]  # column = this + index into the concatenated columns
         per_col = np.repeat(table, counts, axis=0)
@@ -399,7 +401,8 @@ class Renderer:
         y_top = cy - fy * (height - self.mount_height_m) / z_near
         y_bot = cy + fy * self.mount_height_m / z_near
         y_top, y_bot = y_top.astype(np.float32), y_bot.astype(np.float32)
-        self._note_drawn(img, spans, y_top, y_bot)
+        if img is self._scratch:
+            self._note_drawn(hgt, spans, float(y_top.min()), float(y_bot.max()))
         if self.imaging.shaded:  # under the scene's light: the surface normal at the near point
             near = dist * np.cos(delta) - chord
             shade = lambert_shade((near * np.cos(theta) - dist * np.cos(bearing)) / radius,
@@ -458,14 +461,12 @@ class Renderer:
             n = m
 
 
-    def _note_drawn(self, img: np.ndarray, spans: list, y_top: np.ndarray, y_bot: np.ndarray) -> None:
-        """Remember the rows and columns this frame draws into when ``img`` is the kept canvas (render's
-        ``reuse``), to put the background back there before the next frame."""
-        if img is not self._scratch:
-            return
-        hgt = img.shape[0]
-        r0 = max(int(math.floor(float(y_top.min()) + 0.5)), 0)
-        r1 = min(int(math.ceil(float(y_bot.max()) - 0.5)), hgt - 1) + 1
+    def _note_drawn(self, hgt: int, spans: list, top: float, bottom: float) -> None:
+        """Remember the rows and columns a frame drawn into the kept canvas (render's ``reuse``) covers, to
+        put the background back there before the next frame: its ``spans``' columns, the rows from the
+        highest top edge ``top`` to the lowest bottom edge ``bottom`` (in a canvas ``hgt`` rows high)."""
+        r0 = max(int(math.floor(top + 0.5)), 0)
+        r1 = min(int(math.ceil(bottom - 0.5)), hgt - 1) + 1
         self._dirty = (r0, r1, min(sp[0] for sp in spans), max(sp[1] for sp in spans) + 1) if r1 > r0 else None
 
     # ------------------------------------------------------------------ ground truth
@@ -687,16 +688,18 @@ def _columns_loop(table, starts, cx, fx, fy, cy, mount, shaded):  # pragma: no c
     """Renderer._draw's per-column geometry of its cylinders, object ``k`` = row ``k`` of ``table``
     (first column, u_left, u_right, dist, bearing, radius, height, colour) over columns
     ``starts[k]..starts[k+1]``: each column's pixel column, horizontal coverage, top and bottom rows
-    and colour (unshaded; shaded: the surface normal at the near point, for ``lambert_shade``). The
+    and colour (unshaded; shaded: the surface normal at the near point, for ``lambert_shade``), and
+    the highest top and lowest bottom of them all. The
     same float64 arithmetic in numpy's order, so the same numbers where the transcendental functions
     are the C library's (numpy's are, but on CPUs with AVX-512, where they may differ in the last
     bit; the float32 rows and coverage would almost never notice)."""
     n = starts[-1]
     u = np.empty(n, np.int64)
     h_cov, y_top, y_bot = np.empty(n, np.float32), np.empty(n, np.float32), np.empty(n, np.float32)
-    colors = np.empty((n, 3), np.float32)
+    colors, colors_u8 = np.empty((n, 3), np.float32), np.empty((n, 3), np.uint8)
     n_fwd, n_left = np.empty(n if shaded else 0), np.empty(n if shaded else 0)
     bottom_scale, unshaded = fy * mount, 1.0 - SHADING
+    top, bottom = math.inf, -math.inf
     for k in range(len(starts) - 1):
         i0, u_left, u_right, dist, bearing, radius, height = table[k, 0], table[k, 1], table[k, 2], \
             table[k, 3], table[k, 4], table[k, 5], table[k, 6]
@@ -713,6 +716,7 @@ def _columns_loop(table, starts, cx, fx, fy, cy, mount, shaded):  # pragma: no c
             z_near = max(near * math.cos(theta), _MIN_FORWARD)
             y_top[i] = np.float32(cy - fy * (height - mount) / z_near)
             y_bot[i] = np.float32(cy + bottom_scale / z_near)
+            top, bottom = min(top, np.float64(y_top[i])), max(bottom, np.float64(y_bot[i]))
             if shaded:
                 n_fwd[i] = (near * math.cos(theta) - dist * math.cos(bearing)) / radius
                 n_left[i] = (near * math.sin(theta) - dist * math.sin(bearing)) / radius
@@ -720,7 +724,8 @@ def _columns_loop(table, starts, cx, fx, fy, cy, mount, shaded):  # pragma: no c
                 shade = unshaded + SHADING * (chord / radius)
                 for c in range(3):
                     colors[i, c] = np.float32(table[k, 7 + c] * shade)
-    return u, h_cov, y_top, y_bot, colors, n_fwd, n_left
+                    colors_u8[i, c] = np.uint8(np.rint(colors[i, c]))
+    return u, h_cov, y_top, y_bot, colors, colors_u8, n_fwd, n_left, top, bottom
 
 
 def _paint_loop(img, u, y_top, y_bot, h_cov, colors, colors_u8, starts):  # pragma: no cover - compiled
