@@ -208,7 +208,7 @@ class RobotController:
         its camera saw in that frame (body frame).
         """
         pose = np.asarray(odom_pose, dtype=float)
-        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+        if pose.shape != (3,) or not (math.isfinite(pose[0]) and math.isfinite(pose[1]) and math.isfinite(pose[2])):
             raise ValueError(f"robot {self.robot_id}: odom_pose must be a finite (3,) [x, y, theta], got {odom_pose}")
         if not math.isfinite(stamp_s):
             raise ValueError(f"robot {self.robot_id}: stamp_s must be finite, got {stamp_s}")

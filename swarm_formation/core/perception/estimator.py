@@ -367,6 +367,8 @@ class DepthEstimator:
             rows = image[self._rows[0]:self._rows[-1] + 1]
         else:
             rows = cv2.remap(image, *self._row_maps, cv2.INTER_LINEAR)
+        if _row_sum_compiled is not None:  # sums of small integers: exact in any order
+            return _row_sum_compiled(rows)
         return rows.sum(axis=0, dtype=np.int16)
 
     def _consistent(self, run: _Run, depths: dict[str, tuple[float, float]], det: Detection,
@@ -1106,6 +1108,15 @@ def _measure_inputs_loop(src, src_cols, cols, row, cls, a, b, col_cls, r0, top_v
     return s, prof, start, seen, is_marker, far, side, ends, crossed
 
 
+def _row_sum_loop(rows):  # pragma: no cover - compiled; DepthEstimator._horizon_row's sum
+    out = np.zeros(rows.shape[1:], np.int16)
+    for r in range(rows.shape[0]):
+        for i in range(rows.shape[1]):
+            for c in range(rows.shape[2]):
+                out[i, c] += np.int16(rows[r, i, c])
+    return out
+
+
 def _classify_loop(row, table, valid_row):  # pragma: no cover - compiled; the same as DepthEstimator._classify
     w = row.shape[0]
     raw = np.empty(w, np.int64)
@@ -1200,6 +1211,7 @@ def _background_mean_loop(row, cls):  # pragma: no cover - compiled; the mean of
 _edges_compiled = compiled(_edges_loop)
 _measure_inputs_compiled = compiled(_measure_inputs_loop)
 _line_fit_compiled = compiled(_line_fit_loop)
+_row_sum_compiled = compiled(_row_sum_loop)
 _classify_compiled = compiled(_classify_loop)
 _run_table_compiled = compiled(_run_table_loop)
 _background_mean_compiled = compiled(_background_mean_loop)

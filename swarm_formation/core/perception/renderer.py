@@ -143,6 +143,7 @@ class Renderer:
                                    self.mount_height_m, seed) if imaging.textured else None)
         self._sensor = (SensorStage(imaging, camera.width, camera.height, camera.cx, camera.cy)
                         if imaging.sensor else None)
+        self._bodies_for: dict[int | None, tuple[list[int], list[_Body]]] = {}  # _drawn_bodies, per camera
         self._scratch: np.ndarray | None = None  # render's reuse: the kept canvas and the box its last frame drew
         self._dirty: tuple[int, int, int, int] | None = None
         self._rng = np.random.default_rng([seed, 29])  # sensor noise when the caller gives no generator
@@ -178,8 +179,7 @@ class Renderer:
         robot_xy = np.asarray(robot_xy, dtype=float).reshape(-1, 2)
         if len(robot_xy) != len(self._robots):
             raise ValueError(f"robot_xy has {len(robot_xy)} rows, the renderer has {len(self._robots)} robots")
-        keep = [i for i in range(len(self._robots)) if i != exclude_index]
-        bodies = [self._robots[i] for i in keep] + self._obstacles
+        keep, bodies = self._drawn_bodies(exclude_index)
         centres = np.concatenate([robot_xy[keep], self._obstacle_xy])
         cam_xy = np.asarray(cam_xy, dtype=float)
         poses = self._exposure(cam_xy, cam_yaw_world, ego_velocity, bodies, centres)
@@ -207,6 +207,14 @@ class Renderer:
         xy = np.full((len(self._robots), 2), -1e3)
         xy[0] = (1.0, 0.0)
         self.render(np.zeros(2), 0.0, xy, None, np.random.default_rng(0), ego_velocity=(0.1, 0.0, 0.5))
+
+    def _drawn_bodies(self, exclude_index: int | None) -> tuple[list[int], list[_Body]]:
+        """The rows of ``robot_xy`` drawn when ``exclude_index`` is the camera's own robot, and the bodies
+        drawn (those robots, then the obstacles): the same for every frame of that camera."""
+        if exclude_index not in self._bodies_for:
+            keep = [i for i in range(len(self._robots)) if i != exclude_index]
+            self._bodies_for[exclude_index] = keep, [self._robots[i] for i in keep] + self._obstacles
+        return self._bodies_for[exclude_index]
 
     def _scratch_canvas(self) -> np.ndarray:
         """The kept canvas with the plain background again where the last frame drew (render's ``reuse``)."""
@@ -485,9 +493,8 @@ class Renderer:
         robot_xy = np.asarray(robot_xy, dtype=float).reshape(-1, 2)
         if len(robot_xy) != len(self._robots):
             raise ValueError(f"robot_xy has {len(robot_xy)} rows, the renderer has {len(self._robots)} robots")
-        keep = [i for i in range(len(self._robots)) if i != exclude_index]
+        keep, bodies = self._drawn_bodies(exclude_index)
         tags = [("robot", i) for i in keep] + [("obstacle", j) for j in range(len(self._obstacles))]
-        bodies = [self._robots[i] for i in keep] + self._obstacles
         centres = np.concatenate([robot_xy[keep], self._obstacle_xy]).reshape(-1, 2)
         c, s = math.cos(cam_yaw_world), math.sin(cam_yaw_world)
         d = centres - np.asarray(cam_xy, dtype=float)

@@ -32,7 +32,7 @@ REALISTIC = ImagingSpec(**PRESETS["realistic"])
 TOL_M = 1e-6
 # The estimator's compiled loops (None: its numpy code runs).
 COMPILED = ("_edges_compiled", "_measure_inputs_compiled", "_line_fit_compiled", "_classify_compiled",
-            "_run_table_compiled", "_background_mean_compiled")
+            "_run_table_compiled", "_background_mean_compiled", "_row_sum_compiled")
 
 
 @pytest.fixture
