@@ -136,14 +136,16 @@ class HeldCheck:
     """Why a lock-step node has not answered a frame, checked every so often (:func:`warn_when_held`).
 
     Names what is missing: the side values of a held primary, or, when side messages still arrive
-    (a newer one since the last check) but the primary's subscription has matched no publisher,
-    the primary itself. Side messages that stopped with the primary's publisher are a world that
-    has ended, not a fault: no warning.
+    (a newer one since the last check) while the primary's subscription has matched no publisher
+    since the last check too, the primary itself. Side messages that stopped with the primary's
+    publisher are a world that has ended, not a fault: no warning, also when the world ended between
+    two checks (the side messages that came before its end are not counted against it).
     """
 
     def __init__(self, matcher: StampMatcher, primary: str, after_s: float = 5.0) -> None:
         self.matcher, self.primary, self.after_s = matcher, primary, after_s
         self._newest: dict[str, int | None] = dict.fromkeys(matcher.streams)
+        self._unmatched = False  # the primary's subscription had no publisher at the last check
 
     def __call__(self, publisher_count: int | None) -> str | None:
         """The warning to log now (None: nothing wrong). ``publisher_count``: the primary
@@ -157,7 +159,8 @@ class HeldCheck:
             key, age, missing = held
             return (f"{self.primary} of t = {key / 1e9:.3f} s held for {age:.0f} s: no "
                     f"{' or '.join(missing) or 'side message'} of that stamp has arrived")
-        if publisher_count == 0 and arriving and not m.pending:
+        unmatched_since, self._unmatched = self._unmatched, publisher_count == 0
+        if publisher_count == 0 and unmatched_since and arriving and not m.pending:
             return (f"{self.primary}: no publisher matched, while {' and '.join(arriving)} arrive: "
                     "is its node running, and does DDS discovery reach it?")
         return None

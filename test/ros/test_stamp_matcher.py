@@ -29,13 +29,14 @@ def test_held_check_names_a_missing_publisher_only_while_side_messages_still_arr
     assert check(0) is None  # nothing has arrived at all: not yet started
     m.add_side("pan", 1, "p1")
     assert check(0) == ("camera/image_raw: no publisher matched, while pan arrive: is its node running, "
-                        "and does DDS discovery reach it?")
+                        "and does DDS discovery reach it?")  # unmatched at two checks, pan arriving between
     m.add_side("pan", 2, "p2")
     assert check(1) is None  # the image's publisher is there
     m.add_side("pan", 3, "p3")
-    assert check(0) is not None  # pan still arrives, the image's publisher is gone
-    # The world has ended: its publishers gone, and nothing new since the last check.
+    # The world ends between two checks: pan arrived before its end, its publishers are gone now.
     assert check(0) is None
-    assert check(0) is None
+    assert check(0) is None  # and nothing new since
+    m.add_side("pan", 5, "p5")
+    assert check(0) is not None  # pan arrives again while the image's publisher stays gone: a fault
     m.add_primary(4, "i4")  # a frame whose pan never comes is still reported as held
     assert check(0).startswith("camera/image_raw of t = 0.000 s held for 0 s: no pan of that stamp")
