@@ -22,6 +22,18 @@
   </transport_descriptors>
   <participant profile_name="swarm_formation_udp_participant" is_default_profile="true">
     <rtps>
+      <!-- A participant announces itself every 0.1 s for its first 3 s (Fast DDS's default: 5 times,
+           then every 3 s). The nodes of a run start over a second or two; one that came up after
+           another's first half second waited for its next announcement: 2.7-3.1 s from the world's
+           start to all nodes matched, 0.9-1.4 s with this (docs/ROS.md, "DDS profile and performance"). -->
+      <builtin>
+        <discovery_config>
+          <initialAnnouncements>
+            <count>30</count>
+            <period><sec>0</sec><nanosec>100000000</nanosec></period>
+          </initialAnnouncements>
+        </discovery_config>
+      </builtin>
       <useBuiltinTransports>false</useBuiltinTransports>
       <userTransports>
         <transport_id>udp</transport_id>

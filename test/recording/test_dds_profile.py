@@ -67,3 +67,15 @@ def test_writers_ask_for_acknowledgements_often(profile: Path) -> None:
     hb = writers[0].find(f"{NS}times/{NS}heartbeatPeriod")
     assert hb is not None
     assert int(hb.findtext(f"{NS}sec")) + int(hb.findtext(f"{NS}nanosec")) / 1e9 <= 0.1
+
+
+@pytest.mark.parametrize("profile", [PROFILES[0], UDP_PROFILE], ids=lambda p: p.name)
+def test_participants_announce_themselves_often_while_a_run_starts(profile: Path) -> None:
+    """A node that comes up after another's first announcements must not wait for the next periodic one
+    (3 s by default): every 0.1 s over the first seconds (the recorder announces every 0.2 s throughout)."""
+    root = ET.parse(profile).getroot()
+    initial = root.find(f".//{NS}discovery_config/{NS}initialAnnouncements")
+    assert initial is not None
+    period = initial.find(f"{NS}period")
+    period_s = int(period.findtext(f"{NS}sec", "0")) + int(period.findtext(f"{NS}nanosec", "0")) / 1e9
+    assert period_s <= 0.1 and int(initial.findtext(f"{NS}count")) * period_s >= 2.5
