@@ -139,15 +139,17 @@ def held_commands(run: RunData) -> np.ndarray:
 def range_samples(run: RunData) -> dict[tuple[int, int], np.ndarray]:
     """(observer, target) -> (K, 3) [stamp s, estimated range m, true range m] (truth interpolated to the stamp)."""
     idx = {rid: n for n, rid in enumerate(run.scenario.robot_ids)}
-    out: dict[tuple[int, int], list] = {}
+    seen: dict[tuple[int, int], list] = {}
     for obs, dets in run.detections.items():
         for t_s, tgt, est in dets:
-            if tgt not in idx:
-                continue
-            d = run.poses[:, idx[tgt], :2] - run.poses[:, idx[obs], :2]
-            true = np.interp(t_s, run.times, np.hypot(d[:, 0], d[:, 1]))
-            out.setdefault((obs, tgt), []).append((t_s, est, float(true)))
-    return {k: np.asarray(v) for k, v in out.items()}
+            if tgt in idx:
+                seen.setdefault((obs, tgt), []).append((t_s, est))
+    out = {}
+    for (obs, tgt), rows in seen.items():  # the pair's true distance over the run once, not once per detection
+        d = run.poses[:, idx[tgt], :2] - run.poses[:, idx[obs], :2]
+        stamp_est = np.asarray(rows, dtype=float)
+        out[obs, tgt] = np.column_stack([stamp_est, np.interp(stamp_est[:, 0], run.times, np.hypot(d[:, 0], d[:, 1]))])
+    return out
 
 
 def trajectory_log(run: RunData) -> TrajectoryLog:
