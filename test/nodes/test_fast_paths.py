@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from swarm_formation.core.control.laws import _norm
+from swarm_formation.core.control.laws import norm2
 from swarm_formation.core.geometry import wrap_angle
 
 
@@ -24,4 +24,4 @@ def test_scalar_wrap_angle_equals_the_array_path_bit_for_bit():
 
 def test_two_vector_norm_equals_numpys_bit_for_bit():
     v = np.random.default_rng(8).normal(0.0, 5.0, (20000, 2))
-    assert all(_norm(x) == float(np.linalg.norm(x)) for x in v)
+    assert all(norm2(x) == float(np.linalg.norm(x)) for x in v)
