@@ -468,7 +468,6 @@ class Renderer:
             pixels[pix[a:b]] = blended.view(_PIXEL).reshape(-1)
             n = m
 
-
     def _note_drawn(self, hgt: int, spans: list, top: float, bottom: float) -> None:
         """Remember the rows and columns a frame drawn into the kept canvas (render's ``reuse``) covers, to
         put the background back there before the next frame: its ``spans``' columns, the rows from the
@@ -696,10 +695,10 @@ def _columns_loop(table, starts, cx, fx, fy, cy, mount, shaded):  # pragma: no c
     (first column, u_left, u_right, dist, bearing, radius, height, colour) over columns
     ``starts[k]..starts[k+1]``: each column's pixel column, horizontal coverage, top and bottom rows
     and colour (unshaded; shaded: the surface normal at the near point, for ``lambert_shade``), and
-    the highest top and lowest bottom of them all. The
-    same float64 arithmetic in numpy's order, so the same numbers where the transcendental functions
-    are the C library's (numpy's are, but on CPUs with AVX-512, where they may differ in the last
-    bit; the float32 rows and coverage would almost never notice)."""
+    the highest top and lowest bottom of them all. The same float64 arithmetic in numpy's order, so
+    the same numbers where the transcendental functions are the C library's (numpy's are, but on CPUs
+    with AVX-512, where they may differ in the last bit; the float32 rows and coverage would almost
+    never notice)."""
     n = starts[-1]
     u = np.empty(n, np.int64)
     h_cov, y_top, y_bot = np.empty(n, np.float32), np.empty(n, np.float32), np.empty(n, np.float32)

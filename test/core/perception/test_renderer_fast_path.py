@@ -83,11 +83,18 @@ def test_warm_up_calls_the_compiled_loops_and_changes_no_frame(monkeypatch) -> N
     np.testing.assert_array_equal(ren.render(np.zeros(2), 0.0, xy, None, None, ego_velocity=(0.2, 0.0, 0.3)), before)
 
 
-@pytest.mark.parametrize("case", sorted(CASES))
+# The preset on a plain backdrop: the kept canvas goes through the sensor stage, the mount's tilt and the
+# lens (still frames), or the sub-frames average it (moving ones).
+REUSE_CASES = {**CASES, "realistic on a plain backdrop": (None, replace(REALISTIC, floor_texture=0.0,
+                                                                          wall_clutter=0.0))}
+
+
+@pytest.mark.parametrize("case", sorted(REUSE_CASES))
 def test_reused_canvas_draws_fresh_frames_pixels(case: str) -> None:
     """``render(reuse=True)`` draws into one kept canvas, putting back only what the last frame drew: the
-    same pixels as a fresh frame, frame after frame (near robots filling the image, far ones, none)."""
-    distortion, spec = CASES[case]
+    same pixels as a fresh frame, frame after frame (near robots filling the image, far ones, none;
+    the camera still and moving)."""
+    distortion, spec = REUSE_CASES[case]
     cam = PinholeCamera(SC.camera.width_px, SC.camera.height_px, SC.camera.K,
                         SC.camera.D if distortion is None else distortion)
     obstacles = [(np.array([1.2, 0.5]), 0.15), (np.array([3.0, -1.0]), 0.05)]
@@ -100,9 +107,9 @@ def test_reused_canvas_draws_fresh_frames_pixels(case: str) -> None:
         if k % 7 == 3:
             robot_xy[:] = -50.0  # nothing but the obstacles, if in view
         yaw = float(rng.uniform(-3.2, 3.2)) if k % 5 else 0.0
-        seed = int(rng.integers(1 << 30))
-        fresh = ren.render(np.zeros(2), yaw, robot_xy, None, np.random.default_rng(seed), ego_velocity=(0.2, 0.0, 0.8))
-        reused = ren.render(np.zeros(2), yaw, robot_xy, None, np.random.default_rng(seed), ego_velocity=(0.2, 0.0, 0.8),
+        seed, motion = int(rng.integers(1 << 30)), (0.2, 0.0, 0.8) if k % 3 == 2 else None
+        fresh = ren.render(np.zeros(2), yaw, robot_xy, None, np.random.default_rng(seed), ego_velocity=motion)
+        reused = ren.render(np.zeros(2), yaw, robot_xy, None, np.random.default_rng(seed), ego_velocity=motion,
                             reuse=True)
         np.testing.assert_array_equal(reused, fresh, err_msg=f"frame {k}")
         kept.append(reused)
