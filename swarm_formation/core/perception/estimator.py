@@ -219,7 +219,7 @@ class DepthEstimator:
                 uc = self._centre_column(run)
                 groups.append((n, "C", int(round(min(max(uc, lo), hi))) - half, lo, hi))
         if groups:
-            _, _, start, lo_g, hi_g = (np.array(v) for v in zip(*groups))
+            start, lo_g, hi_g = np.array([g[2:] for g in groups], dtype=np.int64).T
             cols = np.minimum(np.maximum(start[:, None] + _FIT_STEPS, lo_g[:, None]), hi_g[:, None])
             col_cls = np.repeat([runs[g[0]].cls for g in groups], FIT_COLUMNS)
         else:
