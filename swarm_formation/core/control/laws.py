@@ -284,23 +284,16 @@ def travel_in_window(commands: Sequence[tuple[float, np.ndarray]], delay_s: floa
 def segment_intersects_disk(a: np.ndarray, b: np.ndarray, c: np.ndarray, R: float) -> bool:
     """True when the segment ``a``-``b`` (2,) meets the closed disk of centre ``c`` (2,), radius ``R`` (m)."""
     a = _vec2(a, "a")
-    b = _vec2(b, "b")
-    c = _vec2(c, "c")
+    return _segment_meets_disk(a, _vec2(b, "b") - a, _vec2(c, "c"), R)
+
+
+def _segment_meets_disk(a: np.ndarray, ab: np.ndarray, c: np.ndarray, R: float) -> bool:
+    """:func:`segment_intersects_disk` of the segment from ``a`` along ``ab``, for checked 2-vectors."""
     if R < 0:
         raise ValueError(f"segment_intersects_disk: R must be >= 0, got {R}")
-    ab = b - a
     L2 = float(ab @ ab)
     t = 0.0 if L2 <= TINY else min(1.0, max(0.0, float((c - a) @ ab) / L2))
     return norm2(a + t * ab - c) <= R
-
-
-def _sight_line_meets_disk(goal: np.ndarray, length2: float, c: np.ndarray, R: float) -> bool:
-    """:func:`segment_intersects_disk` from the agent (the origin) to ``goal``, whose ``goal @ goal`` is
-    ``length2``, for checked 2-vectors: the same numbers (``a`` = 0 drops out exactly) without its checks."""
-    if R < 0:
-        raise ValueError(f"segment_intersects_disk: R must be >= 0, got {R}")
-    t = 0.0 if length2 <= TINY else min(1.0, max(0.0, float(c @ goal) / length2))
-    return norm2(t * goal - c) <= R
 
 
 def los_virtual_target(p_goal_rel: np.ndarray, obstacles: Sequence[tuple[np.ndarray, float]],
@@ -319,9 +312,9 @@ def los_virtual_target(p_goal_rel: np.ndarray, obstacles: Sequence[tuple[np.ndar
     goal = _vec2(p_goal_rel, "p_goal_rel")
     if side is not None and side not in (-1.0, 1.0):
         raise ValueError(f"los_virtual_target: side must be +1, -1 or None, got {side}")
-    length2 = float(goal @ goal)
+    origin = np.zeros(2)  # the sight line runs from the agent (b - a is the goal itself, exactly)
     disks = [(_vec2(c, "obstacle centre"), R) for c, R in obstacles]
-    blocking = [c for c, R in disks if _sight_line_meets_disk(goal, length2, c, R)]
+    blocking = [c for c, R in disks if _segment_meets_disk(origin, goal, c, R)]
     if not blocking:
         return goal.copy(), False
     d = perp(unit(goal))

@@ -778,4 +778,4 @@ def _paint_loop(img, u, y_top, y_bot, h_cov, colors, colors_u8, starts):  # prag
 
 
 _paint_compiled = compiled(_paint_loop)
-_columns_compiled = compiled(_columns_loop) if _paint_compiled is not None else None
+_columns_compiled = compiled(_columns_loop)
