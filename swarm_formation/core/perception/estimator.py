@@ -57,6 +57,7 @@ RAMP_PX = EDGE_BAND[1] - 5  # a smeared step's length is followed this far (its 
 SIDE_DEPTH = 10  # a side's profile starts this many pixels inside its run
 SIDE_REACH = 3  # a marker's edge starts at most this many pixels beyond where its class ends
 WEAK_STEP, WEAK_STEP_MIN = 0.4, 12.0  # a weak edge's step: this part of its contrast, at least these levels
+SMEAR_STEP = 1.0 / 6.0  # a smeared side's step: this part of the contrast across its class's end (6 px)
 MAX_PITCH_DEG = 4.0  # a mount tilted more than this is not told apart from a wrong edge: dropped
 _MAX_PITCH_TAN = math.tan(math.radians(MAX_PITCH_DEG))
 TOUCH_PX = 3  # runs whose ends are at most this many columns apart touch: one may hide the other
@@ -69,6 +70,11 @@ HEIGHT_CHECK_PX = 2.0  # the image height in each measured column: within this o
 PARTIAL_INSET = 2  # columns between a hidden side's first measured column and the run's end
 CHECK_SPAN = 0.6  # ... in the columns within this part of its half-width from its centre
 MIN_PARTIAL_PX = 8  # a robot seen from one side only needs this many columns (the edges' blur stays clear)
+# A whole robot's bottom edge, measured again in the frame's JPEG blocks (_block_bottoms):
+BLOCK_PX = 8  # JPEG codes 8-row blocks (its 4:2:2 chroma blocks are 8 rows by 16 columns), from the image's top
+BLOCK_REACH = 2.0  # the bottom's blur reaches this far (px) either side of where it was first measured
+BLOCK_SPAN = 8  # columns either side of each fit column averaged with it (a chroma block is 16 wide)
+BLOCK_CONTRAST = 10.0  # levels of colour between the marker and the floor below which the first measure stays
 _FIT_STEPS = np.arange(FIT_COLUMNS)
 _BAND = np.arange(-EDGE_BAND[0], EDGE_BAND[1] + 1)
 _RAMP = np.arange(RAMP_PX)
@@ -230,6 +236,8 @@ class DepthEstimator:
         if groups:
             where = np.array([self._centre_column(runs[n]) if kind == "C" else float(min(max(start + half, lo), hi))
                               for n, kind, start, lo, hi in groups])
+            if self._maps is None:
+                y_bot = self._block_bottoms(image, row, cls, runs, groups, cols, where, y_top, y_bot)
             x = cols - where[:, None]
             fits = _line_fit_at(np.concatenate((x, x)), np.concatenate((y_top, y_bot)).reshape(-1, FIT_COLUMNS))
             tops, bots = fits[:len(x)], fits[len(x):]  # one call for both: row by row, the same numbers
@@ -339,6 +347,42 @@ class DepthEstimator:
             run.u_left = run.first - 0.5 if math.isnan(l_left) else s_left + 0.5 - l_left
             run.u_right = run.last + 0.5 if math.isnan(l_right) else s_right - 0.5 + l_right
         return r0 + 0.5 - length[2 * m:2 * m + n], r0 - 0.5 + length[2 * m + n:]
+
+    def _block_bottoms(self, image: np.ndarray, row: np.ndarray, cls: np.ndarray, runs: list[_Run],
+                       groups: list[tuple[int, str, int, int, int]], cols: np.ndarray, where: np.ndarray,
+                       y_top: np.ndarray, y_bot: np.ndarray) -> np.ndarray:
+        """The bottoms of the robots seen whole (their centre groups), measured again in whole JPEG blocks.
+
+        JPEG keeps colour coarse: a marker's bottom over the grey floor, measured on colour, came out
+        0.1-0.4 px off, systematic with the edge's phase in its block. What it keeps well is each
+        block's mean (its DC term, the finest quantised). So the window is widened to the whole blocks
+        the edge's blur can reach, BLOCK_REACH around where it was first measured, with the inside and
+        outside colours the means of the two blocks above it and the two below; each of its rows is
+        averaged over BLOCK_SPAN columns either side (within the run) so that the chroma blocks' own
+        means dominate, and the average's bias from the bottom's curvature (the near side's depth grows
+        off the centre: ``y = y_c - kappa du^2``, ``kappa = a_y h_c cos^3(bearing) / (2 r a_x^2)``) is
+        added back. Without JPEG it is one more window sum, as exact. A distorted image is undistorted
+        per column (no blocks there): its first measure stays. So does a bottom whose blocks leave the
+        image, whose blocks above reach past the object's top (a far robot), or whose colour contrast is
+        below BLOCK_CONTRAST.
+        """
+        pick = [g for g, (n, kind, _, _, _) in enumerate(groups) if kind == "C" and runs[n].cls < self._n_markers]
+        if not pick:
+            return y_bot
+        grey = _grey_axis(row, cls).astype(np.float64)
+        fx, fy = self._cam_fx, self._cam_fy
+        uc = where[pick]
+        kappa = np.array([fy * self.mount_height_m * math.cos(self._bearing(u)) ** 3
+                          / (2.0 * self.markers[runs[groups[g][0]].cls].radius_m * fx * fx)
+                          for g, u in zip(pick, uc.tolist())])
+        lo = np.array([groups[g][3] for g in pick], dtype=np.int64)
+        hi = np.array([groups[g][4] for g in pick], dtype=np.int64)
+        at = (np.array(pick, dtype=np.int64)[:, None] * FIT_COLUMNS + _FIT_STEPS).ravel()
+        rep = np.repeat  # per fit column: its group's values
+        out = y_bot.copy()
+        out[at] = _block_bottoms_fast(image, cols.ravel()[at], y_top[at], y_bot[at], rep(lo, FIT_COLUMNS),
+                                      rep(hi, FIT_COLUMNS), rep(uc, FIT_COLUMNS), rep(kappa, FIT_COLUMNS), grey)
+        return out
 
     def _resolve_occlusions(self, runs: list[_Run], depths: list[dict[str, tuple[float, float]]]) -> None:
         """Where two runs touch, the nearer object's side is free and the farther one's hidden."""
@@ -587,7 +631,12 @@ def _edges(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: np.nda
         # blurred to place (the side keeps its classified end).
         q = (beyond // HORIZON_ROWS).astype(np.int32) >> 3
         beyond_cls = table[(q[:, 0] << 10) | (q[:, 1] << 5) | q[:, 2]]
-        keep = (low < step[weak]) & ((beyond_cls < 0) | (beyond_cls >= n_markers))
+        # A side whose contrast would make the weak step no weaker than the full one has no two-pixel step at
+        # all: a smeared edge (motion blur, a shadowed limb), sought at a step scaled to its span.
+        smeared = (low >= step[weak]) & side[weak]
+        low = np.where(smeared, np.maximum(SMEAR_STEP * across, WEAK_STEP_MIN * HORIZON_ROWS),
+                       low).astype(np.float32)
+        keep = ((low < step[weak]) | smeared) & ((beyond_cls < 0) | (beyond_cls >= n_markers))
         weak, low = weak[keep], low[keep]
     if len(weak):
         length[weak] = _edge_length(np.ascontiguousarray(prof[:, weak]), start[weak], seen[weak],
@@ -729,7 +778,11 @@ def _edge_length(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: 
     pure_out = np.where(np.abs(outer) <= EDGE_PURE, rows_out, k).min(axis=0)
     nearly_out = np.where(outer <= EDGE_FLAT, rows_out, k).min(axis=0)
     b = np.minimum(pure_out, nearly_out + 2)  # band row of the first outside reference
-    ok = found & (a >= 1) & (b <= len(band) - 2) & (e + a - i0 >= 0) & (e + b - i0 < np.minimum(seen, k - 1))
+    # The outside reference must be seen; a side's may be the image's last column when that pixel is pure
+    # outside (a robot whole but close to the image side).
+    seen_out = (e + b - i0 < np.minimum(seen, k - 1)) | (extrapolate & (e + b - i0 == seen) & (seen < k - 1)
+                                                       & (b == pure_out))
+    ok = found & (a >= 1) & (b <= len(band) - 2) & (e + a - i0 >= 0) & seen_out
     a, b = np.where(ok, a, i0 - 1), np.where(ok, b, i0 + 1)
     j_a = a - i0
     in_a, in_b, out_a, out_b = band[a, cols], band[a - 1, cols], band[b, cols], band[b + 1, cols]
@@ -745,16 +798,30 @@ def _edge_length(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: 
     v /= _norm(span, v)[:, None]
     if far.any() and marker.any():
         # A third colour (a strip of another object, clutter) in the window or between the outside
-        # references: a pixel off the line between the inside and the outside colour.
+        # references: a pixel off the line between the inside and the outside colour. A dark obstacle's
+        # strip between a shadowed marker's top and the wall behind both lies anywhere in the window.
         unit = span / np.maximum(np.sqrt((span * span).sum(axis=1)), 1e-6)[:, None]
-        rest = np.stack([band[b - 1, cols], out_a, out_b]) - outside[None]  # where such a strip lies
+        rest = band - outside[None]
         off2 = (rest * rest).sum(axis=2) - ((rest * unit[None]).sum(axis=2)) ** 2
-        third = off2.max(axis=0) > (THIRD_COLOUR * HORIZON_ROWS) ** 2
+        band_rows = np.arange(len(band))[:, None]
+        where = (band_rows >= np.minimum(a + 1, b - 1)[None, :]) & (band_rows <= (b + 1)[None, :])
+        third = (where & (off2 > (THIRD_COLOUR * HORIZON_ROWS) ** 2)).any(axis=0)
         dy = span @ _LUMA
         wy = (dy / LUMA_ERROR) ** 2
         wc = (_direction(span, marker, grey) ** 2).sum(axis=1) / CHROMA_ERROR ** 2
         w = np.where(marker & far & ~third, wy / (wy + wc + 1e-12), 0.0)
         v = (1.0 - w[:, None]) * v + w[:, None] * _LUMA[None, :] / np.where(np.abs(dy) > 1e-3, dy, 1.0)[:, None]
+    # A marker's side: projected orthogonally to the marker's own colour (the inside reference's) where that
+    # leaves more contrast than colour alone (against a bright background): its shading, which changes
+    # steeply towards the limb (a lit side), then does not move the edge.
+    limb = marker & extrapolate
+    if limb.any():
+        m_hat = inside / np.maximum(np.sqrt((inside * inside).sum(axis=1)), 1e-6)[:, None]
+        v_limb = span - (span * m_hat).sum(axis=1)[:, None] * m_hat
+        contrast = (span * v_limb).sum(axis=1)  # the squared contrast orthogonal to the marker's colour
+        chroma = _direction(span, marker, grey)
+        limb &= contrast > (chroma * chroma).sum(axis=1)
+        v = np.where(limb[:, None], v_limb / np.maximum(contrast, 1.0)[:, None], v)
     c = (outside * v).sum(axis=1)
     h = np.einsum("bnc,nc->bn", band, v) - c[None, :]
     rows = np.arange(len(band))[:, None]
@@ -764,7 +831,7 @@ def _edge_length(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: 
         fit = np.minimum(np.maximum(a[None, :] + np.arange(-3, 1)[:, None], 0), len(band) - 1)
         x = np.arange(-1.5, 2.0, dtype=np.float32)[:, None]
         slope = np.clip((x * h[fit, cols[None, :]]).sum(axis=0) / 5.0, -MAX_SHADE_SLOPE, MAX_SHADE_SLOPE)
-        slope = np.where(extrapolate, slope, 0.0)
+        slope = np.where(extrapolate & ~limb, slope, 0.0)  # a marker's side is projected free of shading
         h = h / np.maximum(1.0 + slope[None, :] * (rows - a[None, :] + 0.5), 0.5)  # references at a - 0.5
     cover = np.where((rows > a[None, :]) & (rows < b[None, :]), h, 0.0).sum(axis=0)
     ok &= (cover > -0.5) & (cover < b - a - 0.5)  # the edge lies in its window
@@ -793,6 +860,39 @@ def _projected(pixels: np.ndarray, ref_in: np.ndarray, ref_out: np.ndarray, chro
 def _dot(pixels: np.ndarray, vec: np.ndarray) -> np.ndarray:
     """Per pixel (P, n, 3) the dot product with ``vec`` (n, 3): (P, n)."""
     return np.einsum("pnc,nc->pn", pixels, vec)
+
+
+def _block_bottoms(image: np.ndarray, cols: np.ndarray, y_top: np.ndarray, y: np.ndarray, lo: np.ndarray,
+                   hi: np.ndarray, uc: np.ndarray, kappa: np.ndarray, grey: np.ndarray) -> np.ndarray:
+    """Per column ``cols`` (n,) of a robot whose top and bottom edges were measured at ``y_top``, ``y`` (n,):
+    the bottom measured again in whole JPEG blocks (DepthEstimator._block_bottoms), or ``y`` where it cannot be
+    (its blocks above reach within BLOCK_REACH of the top, or leave the image). ``lo``, ``hi``:
+    the run's columns to average over; ``uc``, ``kappa``: the robot's centre column and its bottom's
+    curvature; ``grey``: the image's grey axis (float64)."""
+    out = y.astype(np.float64).copy()
+    height = image.shape[0]
+    for i in range(len(cols)):
+        yb = float(y[i])
+        if not math.isfinite(yb):
+            continue
+        b_lo = math.floor((yb - BLOCK_REACH + 0.5) / BLOCK_PX)
+        b_hi = math.floor((yb + BLOCK_REACH + 0.5) / BLOCK_PX)
+        top, w0, w1 = BLOCK_PX * (b_lo - 2), BLOCK_PX * b_lo, BLOCK_PX * (b_hi + 1)
+        end = w1 + 2 * BLOCK_PX
+        c0, c1 = max(int(cols[i]) - BLOCK_SPAN, int(lo[i])), min(int(cols[i]) + BLOCK_SPAN, int(hi[i]))
+        if not top >= y_top[i] + BLOCK_REACH or end > height or c1 < c0:  # also a NaN top
+            continue
+        mean = image[top:end, c0:c1 + 1].astype(np.float64).mean(axis=1)  # (rows, 3)
+        colour = mean - np.outer(mean @ grey, grey)  # orthogonal to grey: the floor's texture drops out
+        inside, outside = colour[:w0 - top].mean(axis=0), colour[w1 - top:].mean(axis=0)
+        span = inside - outside
+        dd = float(span @ span)
+        if dd < BLOCK_CONTRAST ** 2:
+            continue
+        cover = float(((colour[w0 - top:w1 - top] - outside) @ span).sum()) / dd
+        du2 = (np.arange(c0, c1 + 1) - float(uc[i])) ** 2
+        out[i] = w0 - 0.5 + cover + float(kappa[i]) * (float(du2.mean()) - (float(cols[i]) - float(uc[i])) ** 2)
+    return out
 
 
 def _line_fit_at(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -874,10 +974,13 @@ def _edges_loop(prof, start, seen, marker, grey, far, side, ends, table,
                 for c in range(3):
                     across += abs(np.int32(prof[beyond, p, c]) - np.int32(prof[max(at - 2, 0), p, c]))
                 low = np.float32(max(WEAK_STEP * across, WEAK_STEP_MIN * HORIZON_ROWS))
+                smeared = low >= _K_STEP and side[p]
+                if smeared:
+                    low = np.float32(max(SMEAR_STEP * across, WEAK_STEP_MIN * HORIZON_ROWS))
                 q0, q1, q2 = (prof[beyond, p, 0] // HORIZON_ROWS, prof[beyond, p, 1] // HORIZON_ROWS,
                               prof[beyond, p, 2] // HORIZON_ROWS)
                 beyond_cls = table[((q0 >> 3) << 10) | ((q1 >> 3) << 5) | (q2 >> 3)]
-                if low < _K_STEP and (beyond_cls < 0 or beyond_cls >= n_markers):
+                if (low < _K_STEP or smeared) and (beyond_cls < 0 or beyond_cls >= n_markers):
                     kept.append(p)
                     steps[p] = low
             todo = np.array(kept, np.int64)
@@ -960,8 +1063,9 @@ def _edges_loop(prof, start, seen, marker, grey, far, side, ends, table,
                 if g[r] <= _K_FLAT:
                     nearly_out = r
             b = min(pure_out, nearly_out + 2)
-            ok = (found and a >= 1 and b <= nb - 2 and e + a - i0 >= 0
-                  and e + b - i0 < min(seen[p], k - 1))
+            seen_out = (e + b - i0 < min(seen[p], k - 1)
+                        or (side[p] and e + b - i0 == seen[p] and seen[p] < k - 1 and b == pure_out))
+            ok = found and a >= 1 and b <= nb - 2 and e + a - i0 >= 0 and seen_out
             if not ok:
                 a, b = i0 - 1, i0 + 1
             j_a = a - i0
@@ -995,7 +1099,7 @@ def _edges_loop(prof, start, seen, marker, grey, far, side, ends, table,
                 un = max(np.sqrt((sp0 * sp0 + sp1 * sp1) + sp2 * sp2), _K_EPS_UNIT)
                 u0, u1, u2 = sp0 / un, sp1 / un, sp2 / un
                 third = False
-                for rr in range(b - 1, b + 2):  # a third colour in the window's last pixel or the references
+                for rr in range(min(a + 1, b - 1), b + 2):  # a third colour in the window or the references
                     q0, q1, q2 = band[rr, 0] - o0, band[rr, 1] - o1, band[rr, 2] - o2
                     pr = (q0 * u0 + q1 * u1) + q2 * u2
                     if ((q0 * q0 + q1 * q1) + q2 * q2) - pr * pr > _K_THIRD:
@@ -1010,12 +1114,23 @@ def _edges_loop(prof, start, seen, marker, grey, far, side, ends, table,
                 v0 = w1 * v0 + (w * _K_L0) / dyn
                 v1 = w1 * v1 + (w * _K_L1) / dyn
                 v2 = w1 * v2 + (w * _K_L2) / dyn
+            limb = False
+            if mk and side[p]:  # a marker's side: orthogonal to its own colour where that has more contrast
+                mn = max(np.sqrt((in0 * in0 + in1 * in1) + in2 * in2), _K_EPS_UNIT)
+                m0, m1, m2 = in0 / mn, in1 / mn, in2 / mn
+                sm = (sp0 * m0 + sp1 * m1) + sp2 * m2
+                l0, l1, l2 = sp0 - sm * m0, sp1 - sm * m1, sp2 - sm * m2
+                contrast = (sp0 * l0 + sp1 * l1) + sp2 * l2
+                if contrast > (dc0 * dc0 + dc1 * dc1) + dc2 * dc2:
+                    limb = True
+                    nl = max(contrast, _K_ONE)
+                    v0, v1, v2 = l0 / nl, l1 / nl, l2 / nl
             c = (o0 * v0 + o1 * v1) + o2 * v2
             for r in range(nb):
                 h[r] = ((band[r, 0] * v0 + band[r, 1] * v1) + band[r, 2] * v2) - c
             if any_side:
                 slope = _F32(0.0)
-                if side[p]:
+                if side[p] and not limb:
                     acc = _K_X[0] * h[min(max(a - 3, 0), nb - 1)]
                     for t in range(1, 4):
                         acc = acc + _K_X[t] * h[min(max(a - 3 + t, 0), nb - 1)]
@@ -1208,7 +1323,55 @@ def _background_mean_loop(row, cls):  # pragma: no cover - compiled; the mean of
     return count, total / max(count, 1)
 
 
+def _block_bottoms_loop(image, cols, y_top, y, lo, hi, uc, kappa, grey):  # pragma: no cover - compiled; _block_bottoms
+    out = y.astype(np.float64)
+    height = image.shape[0]
+    g0, g1, g2 = grey[0], grey[1], grey[2]
+    colour = np.empty((6 * BLOCK_PX, 3))
+    for i in range(len(cols)):
+        yb = np.float64(y[i])
+        if not np.isfinite(yb):
+            continue
+        b_lo = int(math.floor((yb - BLOCK_REACH + 0.5) / BLOCK_PX))
+        b_hi = int(math.floor((yb + BLOCK_REACH + 0.5) / BLOCK_PX))
+        top, w0, w1 = BLOCK_PX * (b_lo - 2), BLOCK_PX * b_lo, BLOCK_PX * (b_hi + 1)
+        end = w1 + 2 * BLOCK_PX
+        c0, c1 = max(cols[i] - BLOCK_SPAN, lo[i]), min(cols[i] + BLOCK_SPAN, hi[i])
+        if not top >= y_top[i] + BLOCK_REACH or end > height or c1 < c0:  # also a NaN top
+            continue
+        nc = c1 - c0 + 1
+        for r in range(end - top):
+            m0 = m1 = m2 = 0.0
+            for c in range(c0, c1 + 1):
+                m0 += np.float64(image[top + r, c, 0])
+                m1 += np.float64(image[top + r, c, 1])
+                m2 += np.float64(image[top + r, c, 2])
+            m0, m1, m2 = m0 / nc, m1 / nc, m2 / nc
+            along = m0 * g0 + m1 * g1 + m2 * g2
+            colour[r, 0], colour[r, 1], colour[r, 2] = m0 - along * g0, m1 - along * g1, m2 - along * g2
+        n_in, n_out = w0 - top, end - w1
+        i0 = i1 = i2 = o0 = o1 = o2 = 0.0
+        for r in range(n_in):
+            i0, i1, i2 = i0 + colour[r, 0], i1 + colour[r, 1], i2 + colour[r, 2]
+        for r in range(w1 - top, end - top):
+            o0, o1, o2 = o0 + colour[r, 0], o1 + colour[r, 1], o2 + colour[r, 2]
+        i0, i1, i2, o0, o1, o2 = i0 / n_in, i1 / n_in, i2 / n_in, o0 / n_out, o1 / n_out, o2 / n_out
+        s0, s1, s2 = i0 - o0, i1 - o1, i2 - o2
+        dd = s0 * s0 + s1 * s1 + s2 * s2
+        if dd < BLOCK_CONTRAST * BLOCK_CONTRAST:
+            continue
+        cover = 0.0
+        for r in range(w0 - top, w1 - top):
+            cover += (colour[r, 0] - o0) * s0 + (colour[r, 1] - o1) * s1 + (colour[r, 2] - o2) * s2
+        du2 = 0.0
+        for c in range(c0, c1 + 1):
+            du2 += (c - uc[i]) ** 2
+        out[i] = w0 - 0.5 + cover / dd + kappa[i] * (du2 / nc - (cols[i] - uc[i]) ** 2)
+    return out
+
+
 _edges_compiled = compiled(_edges_loop)
+_block_bottoms_compiled = compiled(_block_bottoms_loop)
 _measure_inputs_compiled = compiled(_measure_inputs_loop)
 _line_fit_compiled = compiled(_line_fit_loop)
 _row_sum_compiled = compiled(_row_sum_loop)
@@ -1242,3 +1405,14 @@ def _edges_fast(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: n
                            marker.astype(b1, copy=False), grey.astype(np.float32, copy=False),
                            far.astype(b1, copy=False), side.astype(b1, copy=False), ends.astype(i64, copy=False),
                            table, int(n_markers))
+
+
+def _block_bottoms_fast(image: np.ndarray, cols: np.ndarray, y_top: np.ndarray, y: np.ndarray, lo: np.ndarray,
+                        hi: np.ndarray, uc: np.ndarray, kappa: np.ndarray, grey: np.ndarray) -> np.ndarray:
+    """:func:`_block_bottoms` by the compiled loop where numba is installed (within 1e-9 px)."""
+    if _block_bottoms_compiled is None:
+        return _block_bottoms(image, cols, y_top, y, lo, hi, uc, kappa, grey)
+    f64, i64 = np.float64, np.int64
+    return _block_bottoms_compiled(np.ascontiguousarray(image), cols.astype(i64), y_top.astype(f64), y.astype(f64),
+                                   lo.astype(i64), hi.astype(i64), uc.astype(f64), kappa.astype(f64),
+                                   grey.astype(f64))

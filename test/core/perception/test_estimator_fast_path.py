@@ -32,7 +32,7 @@ REALISTIC = ImagingSpec(**PRESETS["realistic"])
 TOL_M = 1e-6
 # The estimator's compiled loops (None: its numpy code runs).
 COMPILED = ("_edges_compiled", "_measure_inputs_compiled", "_line_fit_compiled", "_classify_compiled",
-            "_run_table_compiled", "_background_mean_compiled", "_row_sum_compiled")
+            "_run_table_compiled", "_background_mean_compiled", "_row_sum_compiled", "_block_bottoms_compiled")
 
 
 @pytest.fixture
@@ -52,7 +52,7 @@ def reference(monkeypatch):
 def _compare(estimator, image, reference, pan: float = 0.0) -> int:
     """Estimate ``image`` both ways; assert the same edges and detections. Returns the detections' count."""
     calls = []
-    edges, measure_inputs = est_mod._edges_fast, est_mod._measure_inputs_fast
+    edges, measure_inputs, bottoms = est_mod._edges_fast, est_mod._measure_inputs_fast, est_mod._block_bottoms_fast
 
     def spy_inputs(*args):  # the compiled inputs, and numpy's from the same arguments
         out = measure_inputs(*args)
@@ -64,12 +64,18 @@ def _compare(estimator, image, reference, pan: float = 0.0) -> int:
         calls.append(("edges", out.copy(), est_mod._edges(*args)))
         return out
 
+    def spy_bottoms(*args):  # the bottoms measured again in JPEG blocks (rows)
+        out = bottoms(*args)
+        calls.append(("bottoms", out.copy(), est_mod._block_bottoms(*args)))
+        return out
+
     reference(True)
     slow = estimator.estimate(image, pan)
     reference(False)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(est_mod, "_measure_inputs_fast", spy_inputs)
         mp.setattr(est_mod, "_edges_fast", spy_edges)
+        mp.setattr(est_mod, "_block_bottoms_fast", spy_bottoms)
         fast = estimator.estimate(image, pan)
     for kind, got, want in calls:
         if kind == "inputs":  # integers and flags: the same values
@@ -78,7 +84,7 @@ def _compare(estimator, image, reference, pan: float = 0.0) -> int:
         else:
             np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
             np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-6)
-    assert {kind for kind, _, _ in calls} == ({"inputs", "edges"} if calls else set())
+    assert {kind for kind, _, _ in calls} - {"bottoms"} == ({"inputs", "edges"} if calls else set())
     assert [(d.kind, d.robot_id) for d in fast] == [(d.kind, d.robot_id) for d in slow]
     for f, s in zip(fast, slow):
         assert abs(f.range_m - s.range_m) <= TOL_M

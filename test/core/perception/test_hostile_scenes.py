@@ -97,10 +97,10 @@ def test_robot_partly_behind_an_obstacle(spec: ImagingSpec) -> None:
     """A robot 1 m ahead, a nearer obstacle (0.6 m, r 0.08 m) moved across it.
 
     Wholly hidden: not reported. A quarter of its width visible or more (one side free, placed from it
-    with its known radius) and whole: reported, ideal within 0.13 of eq. (11) and 0.3 px (measured
-    0.10 and 0.08 px), under the preset within 0.27 and 0.3 px (measured 0.21 and 0.16 px).
+    with its known radius) and whole: reported, ideal within 0.11 of eq. (11) and 0.3 px (measured
+    0.082 and 0.014 px), under the preset within 0.24 and 0.3 px (measured 0.18 and 0.16 px).
     """
-    range_tol = 0.13 if spec.ideal else 0.27
+    range_tol = 0.11 if spec.ideal else 0.24
     reported = 0
     for offset in np.linspace(0.0, 0.16, 9):
         (seen,) = _observe(RGB[:2], [(np.array([0.6, offset]), 0.08)], spec, [_polar(1.0, 0.0)],
@@ -173,7 +173,7 @@ def test_robot_beyond_the_far_vision_limit(bearing: float) -> None:
     """At the farthest feasible depth (eq. (12) for range_tolerance) and 1.5, 2.5 and 4 times it.
 
     Ideal camera: reported within 0.04 of eq. (11) at every one (measured 0.026). Under the preset:
-    reported within 0.34 of eq. (11) and 0.25 px (measured 0.28 and 0.20 px) while it covers the
+    reported within 0.24 of eq. (11) and 0.31 px (measured 0.18 and 0.24 px) while it covers the
     horizon rows the level camera segments by 4 px; the mount's 1.5 deg pitch lifts a far robot's
     foot above them (beyond about 2.5 m): then knowingly not reported.
     """
@@ -186,7 +186,7 @@ def test_robot_beyond_the_far_vision_limit(bearing: float) -> None:
         (seen,) = _observe(RGB[:2], [], REALISTIC, [p], motion=FOLLOWING)
         if seen.view.horizon_cover_px >= 4.0:
             assert seen.reported, seen.view
-            _within(seen, 0.34, 0.25)
+            _within(seen, 0.24, 0.31)
         else:
             assert not seen.reported
 
@@ -212,11 +212,11 @@ def test_backlit_scene() -> None:
 
     Every fully visible robot reported (also the green one 0.2 m ahead in front of the obstacle, whose
     shadowed side meets the obstacle's dark): ideal sensor within 0.04 of eq. (11) and 0.5 px
-    (measured 0.029 and 0.37 px), through the preset's sensor and JPEG within 0.53 and 0.45 px
-    (measured 0.41 and 0.33 px).
+    (measured 0.026 and 0.37 px), through the preset's sensor and JPEG within 0.53 and 0.35 px
+    (measured 0.41 and 0.27 px).
     """
     for spec, range_tol, bearing_px in ((replace(IDEAL, **BACKLIT), 0.04, 0.5),
-                                        (replace(REALISTIC, **BACKLIT), 0.53, 0.45)):
+                                        (replace(REALISTIC, **BACKLIT), 0.53, 0.35)):
         for frame in _lit_scene(spec):
             for seen in frame:
                 if seen.view.state == FULL:
@@ -263,7 +263,7 @@ def test_dim_green_marker_in_front_of_the_obstacle() -> None:
     steps out; taking those instead ranged it up to 11 times eq. (11) off, and a check of the
     detection against the image could not tell (the two edges agree on a nearer robot). Its edge is
     now sought where its class ends (estimator.SIDE_REACH), with a weaker step there. Every report is
-    within 0.44 of eq. (11) and 1.2 px (measured 0.33 and 0.93 px), and it is reported in 21 of the 27
+    within 0.48 of eq. (11) and 0.95 px (measured 0.37 and 0.73 px), and it is reported in 23 of the 27
     frames (the others dropped by the check against the image).
     """
     spec = replace(REALISTIC, exposure_gain=0.7)
@@ -273,9 +273,38 @@ def test_dim_green_marker_in_front_of_the_obstacle() -> None:
             green, _ = _observe(RGB, [(np.array([2.0, 0.6]), 0.15)], spec,
                                 [_polar(range_m, bearing), _polar(1.5, -0.4)], motion=FOLLOWING)
             if green.reported:
-                _within(green, 0.44, 1.2)
+                _within(green, 0.48, 0.95)
                 reported += 1
-    assert reported >= 21
+    assert reported >= 23
+
+
+def test_dim_green_marker_under_a_taller_obstacles_top() -> None:
+    """The preset at exposure gain 0.7: the green marker, dimmed, 0.8 and 1 m ahead at three bearings, a
+    dark obstacle (r 0.15 m) straight behind it, a little to either side, so far that its top shows only
+    0.5 to 3 px above the marker's (the closed loop of Fig. 6 met it: robot 4 ranged robot 2 2-5 cm
+    short for seconds).
+
+    Between the marker's top and the wall the obstacle is a strip of a third colour a pixel or two
+    high; an edge window that holds it is measured on colour alone, where the dark strip counts as
+    outside (step 3 of docs/PERCEPTION.md). Every report within 2.0 of eq. (11) and 1.7 px (measured
+    1.54 and 1.31 px; 3.7 times eq. (11) when the third colour was sought only at the window's end),
+    reported in 30 of the 60 views (the others dropped by the check against the image).
+    """
+    spec = replace(REALISTIC, exposure_gain=0.7)
+    reported = 0
+    for z in (0.8, 1.0):
+        top = CAM.fy * (H - HC) / z
+        for gap_px in (0.5, 1.0, 1.5, 2.0, 3.0):
+            z_obstacle = CAM.fy * (OBSTACLE_H - HC) / (top + gap_px)
+            for bearing in (0.25, 0.0, -0.25):
+                for aside in (-0.05, 0.05):
+                    obstacle = _polar(z_obstacle + 0.15, bearing) + np.array([0.0, aside])
+                    green, _ = _observe(RGB, [(obstacle, 0.15)], spec, [_polar(z + R, bearing), _polar(1.5, -0.6)],
+                                        motion=FOLLOWING)
+                    if green.reported:
+                        _within(green, 2.0, 1.7)
+                        reported += 1
+    assert reported >= 30
 
 
 # ------------------------------------------------------------------ motion
@@ -286,12 +315,13 @@ def test_camera_turning_at_the_full_rate(turn: float) -> None:
     """The camera turning at the unicycle's max_angular_speed_rps (4 rad/s) over a 10 ms exposure: a
     10 px smear across the image.
 
-    Motion blur alone: always reported, within 0.15 of eq. (11) and 0.45 px (measured 0.11 and 0.33
+    Motion blur alone: always reported, within 0.15 of eq. (11) and 0.35 px (measured 0.11 and 0.27
     px; the edge's coarse outer reference follows the smeared step, which once measured the sides
     2.7 px narrower and had the width check drop it at the image centre). Under the whole preset every
-    robot reported is within 0.72 of eq. (11) and 1.5 px (measured 0.58 and 1.14 px).
+    robot reported is within 0.31 of eq. (11) and 1.5 px (measured 0.24 and 1.14 px; 0.58 of eq. (11)
+    before the bottoms were measured in JPEG's blocks), 7 and 8 of the 9 views for the two turns.
     """
-    for spec, range_tol, bearing_px in ((replace(IDEAL, exposure_time_ms=10.0), 0.15, 0.45), (REALISTIC, 0.72, 1.5)):
+    for spec, range_tol, bearing_px in ((replace(IDEAL, exposure_time_ms=10.0), 0.15, 0.35), (REALISTIC, 0.31, 1.5)):
         for z in (0.2, 0.5, 1.0):
             for bearing in (-0.5, 0.0, 0.5):
                 (seen,) = _observe(RGB[:2], [], spec, [_polar(z / math.cos(bearing) + R, bearing)],

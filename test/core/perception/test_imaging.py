@@ -174,8 +174,8 @@ def test_world_passes_the_applied_command_to_the_exposure() -> None:
 # ------------------------------------------------------------------ the estimator under the preset
 
 
-PRESET_RANGE_TOLERANCE = 0.65  # of eq. (11): test_estimator_holds_up_under_the_realistic_preset
-PRESET_BEARING_PX = 0.5
+PRESET_RANGE_TOLERANCE = 0.7  # of eq. (11): test_estimator_holds_up_under_the_realistic_preset
+PRESET_BEARING_PX = 0.42
 
 
 @pytest.mark.slow
@@ -184,7 +184,7 @@ def test_estimator_holds_up_under_the_realistic_preset() -> None:
     unicycle follower does, through every fault of the ``realistic`` preset.
 
     PRESET_RANGE_TOLERANCE and PRESET_BEARING_PX are about 1.3 times the worst errors this sweep
-    gives: 0.486 of eq. (11) and 0.38 px. Every frame must report the robot.
+    gives: 0.535 of eq. (11) (at 0.75 m straight ahead) and 0.32 px. Every frame must report the robot.
     """
     ren = _renderer(REALISTIC)
     robots = [(1, R, H, (30, 30, 230)), (2, R, H, GREEN), (3, R, H, BLUE)]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -86,7 +87,15 @@ def test_depth_and_bearing_from_pixels_on_axis() -> None:
     (d,) = dets
     # Sides at 239.5 and 271.5 are symmetric about cx = 255.5: bearing 0.
     assert d.robot_id == 1 and d.bearing_rad == pytest.approx(0.0, abs=1e-9)
-    assert d.range_m == pytest.approx(cam.fy * H / 54.0 + R, abs=1e-6)  # float32 colour arithmetic
+    # The bottom is measured again over 17 columns (BLOCK_SPAN either side) and taken for a cylinder's,
+    # whose near side recedes off the centre: kappa times the mean squared column offset, 24, is added
+    # back. The card's bottom is flat, so it comes out that much lower.
+    assert d.range_m == pytest.approx(cam.fy * H / (54.0 + 24.0 * _kappa(cam, 0.0)) + R, abs=1e-6)
+
+
+def _kappa(cam: PinholeCamera, bearing: float) -> float:
+    """The curvature the estimator gives a robot's bottom edge: rows per column squared."""
+    return cam.fy * HC * math.cos(bearing) ** 3 / (2.0 * R * cam.fx ** 2)
 
 
 def test_depth_and_bearing_from_pixels_off_axis_with_half_covered_row() -> None:
@@ -99,8 +108,30 @@ def test_depth_and_bearing_from_pixels_off_axis_with_half_covered_row() -> None:
     left, right = 383.5 - cam.cx, 420.5 - cam.cx  # pixels right of the centre: negative bearings
     bearing = -0.5 * (math.atan(left / cam.fx) + math.atan(right / cam.fx))
     assert d.bearing_rad == pytest.approx(bearing, abs=1e-4)
-    near = cam.fy * H / 53.5 / math.cos(bearing)  # along the centre ray to the near side
+    near = cam.fy * H / (53.5 + 24.0 * _kappa(cam, bearing)) / math.cos(bearing)  # the near side's (above)
     assert d.range_m == pytest.approx(near + R, abs=2e-4)
+
+
+def test_jpeg_barely_moves_a_bottom_edge_at_any_phase_of_its_block() -> None:
+    """JPEG keeps colour coarse: a green marker's bottom over the floor, measured on colour in a window
+    of a few pixels, moved with its phase in the 8-row block (up to 0.24 of eq. (11) in this sweep).
+    Measured again in whole blocks (DepthEstimator._block_bottoms), the round trip at quality 80, 4:2:2,
+    moves the range by at most 0.08 of eq. (11): the card's bottom at each of 8 rows of its block, each
+    with 8 fractions of a pixel more, against the same card raw."""
+    cam = _camera()
+    _, est = _pipeline(cam)
+    jpeg = [cv2.IMWRITE_JPEG_QUALITY, 80, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_422]
+    worst = 0.0
+    for shift in range(-4, 4):
+        for frac in np.linspace(0.0, 0.875, 8):
+            bottom = 272 + shift
+            img = _card(219 + shift, bottom, 240, 271, color=GREEN)
+            img[bottom + 1, 240:272] = np.rint(frac * np.array(GREEN) + (1.0 - frac) * np.array(FLOOR_BGR))
+            (raw,) = est.estimate(img)
+            (got,) = est.estimate(cv2.imdecode(cv2.imencode(".jpg", img, jpeg)[1], cv2.IMREAD_COLOR))
+            h = cam.fy * H / (raw.range_m - R)
+            worst = max(worst, abs(got.range_m - raw.range_m) / one_pixel_range_error(cam.fy, H, h))
+    assert worst <= 0.11
 
 
 @pytest.mark.parametrize("gap", [0, 1, 2, 3, 4])
