@@ -369,20 +369,16 @@ class DepthEstimator:
         pick = [g for g, (n, kind, _, _, _) in enumerate(groups) if kind == "C" and runs[n].cls < self._n_markers]
         if not pick:
             return y_bot
-        grey = _grey_axis(row, cls).astype(np.float64)
-        fx, fy = self._cam_fx, self._cam_fy
-        uc = where[pick]
-        kappa = np.array([fy * self.mount_height_m * math.cos(self._bearing(u)) ** 3
-                          / (2.0 * self.markers[runs[groups[g][0]].cls].radius_m * fx * fx)
-                          for g, u in zip(pick, uc.tolist())])
-        lo = np.array([groups[g][3] for g in pick], dtype=np.int64)
-        hi = np.array([groups[g][4] for g in pick], dtype=np.int64)
-        at = (np.array(pick, dtype=np.int64)[:, None] * FIT_COLUMNS + _FIT_STEPS).ravel()
-        rep = np.repeat  # per fit column: its group's values
-        out = y_bot.copy()
-        out[at] = _block_bottoms_fast(image, cols.ravel()[at], y_top[at], y_bot[at], rep(lo, FIT_COLUMNS),
-                                      rep(hi, FIT_COLUMNS), rep(uc, FIT_COLUMNS), rep(kappa, FIT_COLUMNS), grey)
-        return out
+        fx, fy, hc = self._cam_fx, self._cam_fy, self.mount_height_m
+        params = []  # per picked group: its index, the run's columns to average over, centre column, curvature
+        for g in pick:
+            n, _, _, lo, hi = groups[g]
+            u = float(where[g])
+            params.append((g, lo, hi, u, fy * hc * math.cos(self._bearing(u)) ** 3
+                           / (2.0 * self.markers[runs[n].cls].radius_m * fx * fx)))
+        gi, lo, hi, uc, kappa = zip(*params)
+        return _block_bottoms_fast(image, cols, y_top, y_bot, np.array(gi), np.array(lo), np.array(hi),
+                                   np.array(uc), np.array(kappa), _grey_axis(row, cls))
 
     def _resolve_occlusions(self, runs: list[_Run], depths: list[dict[str, tuple[float, float]]]) -> None:
         """Where two runs touch, the nearer object's side is free and the farther one's hidden."""
@@ -862,36 +858,38 @@ def _dot(pixels: np.ndarray, vec: np.ndarray) -> np.ndarray:
     return np.einsum("pnc,nc->pn", pixels, vec)
 
 
-def _block_bottoms(image: np.ndarray, cols: np.ndarray, y_top: np.ndarray, y: np.ndarray, lo: np.ndarray,
-                   hi: np.ndarray, uc: np.ndarray, kappa: np.ndarray, grey: np.ndarray) -> np.ndarray:
-    """Per column ``cols`` (n,) of a robot whose top and bottom edges were measured at ``y_top``, ``y`` (n,):
-    the bottom measured again in whole JPEG blocks (DepthEstimator._block_bottoms), or ``y`` where it cannot be
-    (its blocks above reach within BLOCK_REACH of the top, or leave the image). ``lo``, ``hi``:
-    the run's columns to average over; ``uc``, ``kappa``: the robot's centre column and its bottom's
-    curvature; ``grey``: the image's grey axis (float64)."""
-    out = y.astype(np.float64).copy()
+def _block_bottoms(image: np.ndarray, cols: np.ndarray, y_top: np.ndarray, y: np.ndarray, group: np.ndarray,
+                   lo: np.ndarray, hi: np.ndarray, uc: np.ndarray, kappa: np.ndarray, grey: np.ndarray) -> np.ndarray:
+    """The bottoms ``y`` (n FIT_COLUMNS,) of the fit columns ``cols`` (n, FIT_COLUMNS), those of the groups
+    ``group`` (k,) measured again in whole JPEG blocks (DepthEstimator._block_bottoms); each stays where it
+    cannot be (its blocks above reach within BLOCK_REACH of its top ``y_top``, or leave the image). Per
+    group: ``lo``, ``hi`` the run's columns to average over, ``uc`` the robot's centre column, ``kappa``
+    its bottom's curvature; ``grey``: the image's grey axis."""
+    out = y.astype(np.float64)
+    grey = grey.astype(np.float64)
     height = image.shape[0]
-    for i in range(len(cols)):
-        yb = float(y[i])
-        if not math.isfinite(yb):
-            continue
-        b_lo = math.floor((yb - BLOCK_REACH + 0.5) / BLOCK_PX)
-        b_hi = math.floor((yb + BLOCK_REACH + 0.5) / BLOCK_PX)
-        top, w0, w1 = BLOCK_PX * (b_lo - 2), BLOCK_PX * b_lo, BLOCK_PX * (b_hi + 1)
-        end = w1 + 2 * BLOCK_PX
-        c0, c1 = max(int(cols[i]) - BLOCK_SPAN, int(lo[i])), min(int(cols[i]) + BLOCK_SPAN, int(hi[i]))
-        if not top >= y_top[i] + BLOCK_REACH or end > height or c1 < c0:  # also a NaN top
-            continue
-        mean = image[top:end, c0:c1 + 1].astype(np.float64).mean(axis=1)  # (rows, 3)
-        colour = mean - np.outer(mean @ grey, grey)  # orthogonal to grey: the floor's texture drops out
-        inside, outside = colour[:w0 - top].mean(axis=0), colour[w1 - top:].mean(axis=0)
-        span = inside - outside
-        dd = float(span @ span)
-        if dd < BLOCK_CONTRAST ** 2:
-            continue
-        cover = float(((colour[w0 - top:w1 - top] - outside) @ span).sum()) / dd
-        du2 = (np.arange(c0, c1 + 1) - float(uc[i])) ** 2
-        out[i] = w0 - 0.5 + cover + float(kappa[i]) * (float(du2.mean()) - (float(cols[i]) - float(uc[i])) ** 2)
+    for g, c_lo, c_hi, u_c, kap in zip(group.tolist(), lo.tolist(), hi.tolist(), uc.tolist(), kappa.tolist()):
+        for i in range(g * FIT_COLUMNS, (g + 1) * FIT_COLUMNS):
+            yb, col = float(y[i]), int(cols.flat[i])
+            if not math.isfinite(yb):
+                continue
+            b_lo = math.floor((yb - BLOCK_REACH + 0.5) / BLOCK_PX)
+            b_hi = math.floor((yb + BLOCK_REACH + 0.5) / BLOCK_PX)
+            top, w0, w1 = BLOCK_PX * (b_lo - 2), BLOCK_PX * b_lo, BLOCK_PX * (b_hi + 1)
+            end = w1 + 2 * BLOCK_PX
+            c0, c1 = max(col - BLOCK_SPAN, c_lo), min(col + BLOCK_SPAN, c_hi)
+            if not top >= y_top[i] + BLOCK_REACH or end > height or c1 < c0:  # also a NaN top
+                continue
+            mean = image[top:end, c0:c1 + 1].astype(np.float64).mean(axis=1)  # (rows, 3)
+            colour = mean - np.outer(mean @ grey, grey)  # orthogonal to grey: the floor's texture drops out
+            inside, outside = colour[:w0 - top].mean(axis=0), colour[w1 - top:].mean(axis=0)
+            span = inside - outside
+            dd = float(span @ span)
+            if dd < BLOCK_CONTRAST ** 2:
+                continue
+            cover = float(((colour[w0 - top:w1 - top] - outside) @ span).sum()) / dd
+            du2 = (np.arange(c0, c1 + 1) - u_c) ** 2
+            out[i] = w0 - 0.5 + cover + kap * (float(du2.mean()) - (col - u_c) ** 2)
     return out
 
 
@@ -1323,50 +1321,52 @@ def _background_mean_loop(row, cls):  # pragma: no cover - compiled; the mean of
     return count, total / max(count, 1)
 
 
-def _block_bottoms_loop(image, cols, y_top, y, lo, hi, uc, kappa, grey):  # pragma: no cover - compiled; _block_bottoms
-    out = y.astype(np.float64)
+def _block_bottoms_loop(image, cols, y_top, y, group, lo, hi, uc, kappa, grey):  # pragma: no cover - compiled
+    out = y.astype(np.float64)  # the same as _block_bottoms
     height = image.shape[0]
-    g0, g1, g2 = grey[0], grey[1], grey[2]
+    g0, g1, g2 = np.float64(grey[0]), np.float64(grey[1]), np.float64(grey[2])
     colour = np.empty((6 * BLOCK_PX, 3))
-    for i in range(len(cols)):
-        yb = np.float64(y[i])
-        if not np.isfinite(yb):
-            continue
-        b_lo = int(math.floor((yb - BLOCK_REACH + 0.5) / BLOCK_PX))
-        b_hi = int(math.floor((yb + BLOCK_REACH + 0.5) / BLOCK_PX))
-        top, w0, w1 = BLOCK_PX * (b_lo - 2), BLOCK_PX * b_lo, BLOCK_PX * (b_hi + 1)
-        end = w1 + 2 * BLOCK_PX
-        c0, c1 = max(cols[i] - BLOCK_SPAN, lo[i]), min(cols[i] + BLOCK_SPAN, hi[i])
-        if not top >= y_top[i] + BLOCK_REACH or end > height or c1 < c0:  # also a NaN top
-            continue
-        nc = c1 - c0 + 1
-        for r in range(end - top):
-            m0 = m1 = m2 = 0.0
+    for q in range(len(group)):
+        for i in range(group[q] * FIT_COLUMNS, (group[q] + 1) * FIT_COLUMNS):
+            yb = np.float64(y[i])
+            if not np.isfinite(yb):
+                continue
+            col = cols[i]
+            b_lo = int(math.floor((yb - BLOCK_REACH + 0.5) / BLOCK_PX))
+            b_hi = int(math.floor((yb + BLOCK_REACH + 0.5) / BLOCK_PX))
+            top, w0, w1 = BLOCK_PX * (b_lo - 2), BLOCK_PX * b_lo, BLOCK_PX * (b_hi + 1)
+            end = w1 + 2 * BLOCK_PX
+            c0, c1 = max(col - BLOCK_SPAN, lo[q]), min(col + BLOCK_SPAN, hi[q])
+            if not top >= y_top[i] + BLOCK_REACH or end > height or c1 < c0:  # also a NaN top
+                continue
+            nc = c1 - c0 + 1
+            for r in range(end - top):
+                m0 = m1 = m2 = 0.0
+                for c in range(c0, c1 + 1):
+                    m0 += np.float64(image[top + r, c, 0])
+                    m1 += np.float64(image[top + r, c, 1])
+                    m2 += np.float64(image[top + r, c, 2])
+                m0, m1, m2 = m0 / nc, m1 / nc, m2 / nc
+                along = m0 * g0 + m1 * g1 + m2 * g2
+                colour[r, 0], colour[r, 1], colour[r, 2] = m0 - along * g0, m1 - along * g1, m2 - along * g2
+            n_in, n_out = w0 - top, end - w1
+            i0 = i1 = i2 = o0 = o1 = o2 = 0.0
+            for r in range(n_in):
+                i0, i1, i2 = i0 + colour[r, 0], i1 + colour[r, 1], i2 + colour[r, 2]
+            for r in range(w1 - top, end - top):
+                o0, o1, o2 = o0 + colour[r, 0], o1 + colour[r, 1], o2 + colour[r, 2]
+            i0, i1, i2, o0, o1, o2 = i0 / n_in, i1 / n_in, i2 / n_in, o0 / n_out, o1 / n_out, o2 / n_out
+            s0, s1, s2 = i0 - o0, i1 - o1, i2 - o2
+            dd = s0 * s0 + s1 * s1 + s2 * s2
+            if dd < BLOCK_CONTRAST * BLOCK_CONTRAST:
+                continue
+            cover = 0.0
+            for r in range(w0 - top, w1 - top):
+                cover += (colour[r, 0] - o0) * s0 + (colour[r, 1] - o1) * s1 + (colour[r, 2] - o2) * s2
+            du2 = 0.0
             for c in range(c0, c1 + 1):
-                m0 += np.float64(image[top + r, c, 0])
-                m1 += np.float64(image[top + r, c, 1])
-                m2 += np.float64(image[top + r, c, 2])
-            m0, m1, m2 = m0 / nc, m1 / nc, m2 / nc
-            along = m0 * g0 + m1 * g1 + m2 * g2
-            colour[r, 0], colour[r, 1], colour[r, 2] = m0 - along * g0, m1 - along * g1, m2 - along * g2
-        n_in, n_out = w0 - top, end - w1
-        i0 = i1 = i2 = o0 = o1 = o2 = 0.0
-        for r in range(n_in):
-            i0, i1, i2 = i0 + colour[r, 0], i1 + colour[r, 1], i2 + colour[r, 2]
-        for r in range(w1 - top, end - top):
-            o0, o1, o2 = o0 + colour[r, 0], o1 + colour[r, 1], o2 + colour[r, 2]
-        i0, i1, i2, o0, o1, o2 = i0 / n_in, i1 / n_in, i2 / n_in, o0 / n_out, o1 / n_out, o2 / n_out
-        s0, s1, s2 = i0 - o0, i1 - o1, i2 - o2
-        dd = s0 * s0 + s1 * s1 + s2 * s2
-        if dd < BLOCK_CONTRAST * BLOCK_CONTRAST:
-            continue
-        cover = 0.0
-        for r in range(w0 - top, w1 - top):
-            cover += (colour[r, 0] - o0) * s0 + (colour[r, 1] - o1) * s1 + (colour[r, 2] - o2) * s2
-        du2 = 0.0
-        for c in range(c0, c1 + 1):
-            du2 += (c - uc[i]) ** 2
-        out[i] = w0 - 0.5 + cover / dd + kappa[i] * (du2 / nc - (cols[i] - uc[i]) ** 2)
+                du2 += (c - uc[q]) ** 2
+            out[i] = w0 - 0.5 + cover / dd + kappa[q] * (du2 / nc - (col - uc[q]) ** 2)
     return out
 
 
@@ -1407,12 +1407,13 @@ def _edges_fast(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: n
                            table, int(n_markers))
 
 
-def _block_bottoms_fast(image: np.ndarray, cols: np.ndarray, y_top: np.ndarray, y: np.ndarray, lo: np.ndarray,
-                        hi: np.ndarray, uc: np.ndarray, kappa: np.ndarray, grey: np.ndarray) -> np.ndarray:
+def _block_bottoms_fast(image: np.ndarray, cols: np.ndarray, y_top: np.ndarray, y: np.ndarray, group: np.ndarray,
+                        lo: np.ndarray, hi: np.ndarray, uc: np.ndarray, kappa: np.ndarray,
+                        grey: np.ndarray) -> np.ndarray:
     """:func:`_block_bottoms` by the compiled loop where numba is installed (within 1e-9 px)."""
     if _block_bottoms_compiled is None:
-        return _block_bottoms(image, cols, y_top, y, lo, hi, uc, kappa, grey)
-    f64, i64 = np.float64, np.int64
-    return _block_bottoms_compiled(np.ascontiguousarray(image), cols.astype(i64), y_top.astype(f64), y.astype(f64),
-                                   lo.astype(i64), hi.astype(i64), uc.astype(f64), kappa.astype(f64),
-                                   grey.astype(f64))
+        return _block_bottoms(image, cols, y_top, y, group, lo, hi, uc, kappa, grey)
+    i64 = np.int64
+    return _block_bottoms_compiled(image, cols.reshape(-1).astype(i64, copy=False), y_top, y,
+                                   group.astype(i64, copy=False), lo.astype(i64, copy=False),
+                                   hi.astype(i64, copy=False), uc, kappa, grey)
