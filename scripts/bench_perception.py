@@ -2,11 +2,11 @@
 """Speed and accuracy of the synthetic camera and the depth estimator (prints, asserts nothing).
 
 Usage: ``python scripts/bench_perception.py [--config config/paper_fig5.yaml] [--repeats 7] [--no-speed]
-[--case TEXT]``
+[--case TEXT] [--frames 2]``
 
 Accuracy: range error against distance, next to the one-pixel bound of eq. (11),
 over the feasible interval of Section V-C (vision_limits), worst case over
-bearings across the field of view and two frames per point; and the bearing
+bearings across the field of view and two frames per point (``--frames``); and the bearing
 error in image columns. First the ideal camera and the old noise and distortion
 cases, then each imaging fault of ``camera.imaging`` alone at its ``realistic``
 level, then the whole ``realistic`` preset. The camera moves over the exposure as
@@ -188,6 +188,7 @@ def main() -> None:
     ap.add_argument("--no-speed", action="store_true", help="accuracy only")
     ap.add_argument("--no-accuracy", action="store_true", help="speed only")
     ap.add_argument("--verbose", action="store_true", help="accuracy per depth as well")
+    ap.add_argument("--frames", type=int, default=2, help="accuracy: frames at each depth and bearing (2)")
     ap.add_argument("--case", action="append", default=None, metavar="TEXT",
                     help="accuracy only of the cases whose label contains TEXT (repeatable)")
     args = ap.parse_args()
@@ -204,7 +205,7 @@ def main() -> None:
     cam = _camera(sc)
     print(f"accuracy: robot {target.id} (H = {target.marker_height_m:g} m, r = {target.radius_m:g} m), "
           f"feasible {lim.min_distance_m:.3f} < Z < {lim.max_distance_m:.3f} m (near-side depth, 10 depths), "
-          f"9 bearings in +-{math.degrees(0.45 * cam.hfov_rad):.0f} deg, 2 frames each; camera moving "
+          f"9 bearings in +-{math.degrees(0.45 * cam.hfov_rad):.0f} deg, {args.frames} frames each; camera moving "
           f"{MOTION[0]:g} m/s, turning {MOTION[2]:g} rad/s where motion blur is on")
     print("| case | max range error / eq. (11) bound, whole views | views cut by the image side "
           "| max bearing error (px) | recall: fully visible reported | partly visible (frames, by reason) |")
@@ -219,7 +220,7 @@ def main() -> None:
               ("realistic preset + barrel distortion", {"imaging": REALISTIC, "distortion": BARREL})]
     for label, kwargs in cases:
         if args.case is None or any(text in label for text in args.case):
-            accuracy(sc, label, verbose=args.verbose, **kwargs)
+            accuracy(sc, label, verbose=args.verbose, trials=args.frames, **kwargs)
 
 if __name__ == "__main__":
     main()

@@ -281,8 +281,8 @@ def test_dim_green_marker_in_front_of_the_obstacle() -> None:
 def test_dim_green_marker_under_a_taller_obstacles_top() -> None:
     """The preset at exposure gain 0.7: the green marker, dimmed, 0.8 and 1 m ahead at three bearings, a
     dark obstacle (r 0.15 m) straight behind it, a little to either side, so far that its top shows only
-    0.5 to 3 px above the marker's (the closed loop of Fig. 6 met it: robot 4 ranged robot 2 2-5 cm
-    short for seconds).
+    0.5 to 3 px above the marker's (the closed loop of Fig. 6 met it: robot 4 ranged robot 2
+    centimetres short for seconds).
 
     Between the marker's top and the wall the obstacle is a strip of a third colour a pixel or two
     high; an edge window that holds it is measured on colour alone, where the dark strip counts as
