@@ -1325,28 +1325,57 @@ def _block_bottoms_loop(image, cols, y_top, y, group, lo, hi, uc, kappa, grey): 
     out = y.astype(np.float64)  # the same as _block_bottoms
     height = image.shape[0]
     g0, g1, g2 = np.float64(grey[0]), np.float64(grey[1]), np.float64(grey[2])
+    # Per group, the rows and columns its fit columns' windows span, summed along the columns once:
+    # each window's row means are differences of these sums (of integers: exact, as numpy's sums).
+    tops = np.empty(FIT_COLUMNS, np.int64)
+    ends = np.empty(FIT_COLUMNS, np.int64)
     colour = np.empty((6 * BLOCK_PX, 3))
     for q in range(len(group)):
-        for i in range(group[q] * FIT_COLUMNS, (group[q] + 1) * FIT_COLUMNS):
-            yb = np.float64(y[i])
+        first = group[q] * FIT_COLUMNS
+        r_lo, r_hi = height, 0
+        for j in range(FIT_COLUMNS):
+            tops[j], ends[j] = -1, -1
+            yb = np.float64(y[first + j])
             if not np.isfinite(yb):
                 continue
-            col = cols[i]
             b_lo = int(math.floor((yb - BLOCK_REACH + 0.5) / BLOCK_PX))
             b_hi = int(math.floor((yb + BLOCK_REACH + 0.5) / BLOCK_PX))
-            top, w0, w1 = BLOCK_PX * (b_lo - 2), BLOCK_PX * b_lo, BLOCK_PX * (b_hi + 1)
-            end = w1 + 2 * BLOCK_PX
+            top, end = BLOCK_PX * (b_lo - 2), BLOCK_PX * (b_hi + 3)
+            if not top >= y_top[first + j] + BLOCK_REACH or end > height:  # also a NaN top
+                continue
+            tops[j], ends[j] = top, end
+            r_lo, r_hi = min(r_lo, top), max(r_hi, end)
+        if r_hi <= r_lo:
+            continue
+        u_lo = max(min(cols[first], cols[first + FIT_COLUMNS - 1]) - BLOCK_SPAN, lo[q])
+        u_hi = min(max(cols[first], cols[first + FIT_COLUMNS - 1]) + BLOCK_SPAN, hi[q])
+        if u_hi < u_lo:
+            continue
+        prefix = np.zeros((r_hi - r_lo, u_hi - u_lo + 2, 3))
+        for r in range(r_hi - r_lo):
+            a0 = a1 = a2 = 0.0
+            for c in range(u_hi - u_lo + 1):
+                a0 += np.float64(image[r_lo + r, u_lo + c, 0])
+                a1 += np.float64(image[r_lo + r, u_lo + c, 1])
+                a2 += np.float64(image[r_lo + r, u_lo + c, 2])
+                prefix[r, c + 1, 0], prefix[r, c + 1, 1], prefix[r, c + 1, 2] = a0, a1, a2
+        for j in range(FIT_COLUMNS):
+            if tops[j] < 0:
+                continue
+            i = first + j
+            col = cols[i]
+            top, end = tops[j], ends[j]
+            w0, w1 = top + 2 * BLOCK_PX, end - 2 * BLOCK_PX
             c0, c1 = max(col - BLOCK_SPAN, lo[q]), min(col + BLOCK_SPAN, hi[q])
-            if not top >= y_top[i] + BLOCK_REACH or end > height or c1 < c0:  # also a NaN top
+            if c1 < c0:
                 continue
             nc = c1 - c0 + 1
+            k0, k1 = c0 - u_lo, c1 - u_lo + 1
             for r in range(end - top):
-                m0 = m1 = m2 = 0.0
-                for c in range(c0, c1 + 1):
-                    m0 += np.float64(image[top + r, c, 0])
-                    m1 += np.float64(image[top + r, c, 1])
-                    m2 += np.float64(image[top + r, c, 2])
-                m0, m1, m2 = m0 / nc, m1 / nc, m2 / nc
+                rr = top - r_lo + r
+                m0 = (prefix[rr, k1, 0] - prefix[rr, k0, 0]) / nc
+                m1 = (prefix[rr, k1, 1] - prefix[rr, k0, 1]) / nc
+                m2 = (prefix[rr, k1, 2] - prefix[rr, k0, 2]) / nc
                 along = m0 * g0 + m1 * g1 + m2 * g2
                 colour[r, 0], colour[r, 1], colour[r, 2] = m0 - along * g0, m1 - along * g1, m2 - along * g2
             n_in, n_out = w0 - top, end - w1
