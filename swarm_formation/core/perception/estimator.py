@@ -230,14 +230,15 @@ class DepthEstimator:
             col_cls = np.repeat([runs[g[0]].cls for g in groups], FIT_COLUMNS)
         else:
             cols, col_cls = np.zeros((0, FIT_COLUMNS), dtype=np.int64), np.zeros(0, dtype=np.int64)
-        y_top, y_bot = self._measure(image, row, cls, runs, cols.ravel(), col_cls)
+        grey = _grey_axis(row, cls)  # the edges' and the bottoms' grey
+        y_top, y_bot = self._measure(image, row, cls, grey, runs, cols.ravel(), col_cls)
         # Per run and kind: (canvas column, near-side optical depth Z (m), or NaN).
         depths: list[dict[str, tuple[float, float]]] = [{} for _ in runs]
         if groups:
             where = np.array([self._centre_column(runs[n]) if kind == "C" else float(min(max(start + half, lo), hi))
                               for n, kind, start, lo, hi in groups])
             if self._maps is None:
-                y_bot = self._block_bottoms(image, row, cls, runs, groups, cols, where, y_top, y_bot)
+                y_bot = self._block_bottoms(image, grey, runs, groups, cols, where, y_top, y_bot)
             x = cols - where[:, None]
             fits = _line_fit_at(np.concatenate((x, x)), np.concatenate((y_top, y_bot)).reshape(-1, FIT_COLUMNS))
             tops, bots = fits[:len(x)], fits[len(x):]  # one call for both: row by row, the same numbers
@@ -314,16 +315,16 @@ class DepthEstimator:
                 zip(cls[a].tolist(), a.tolist(), b.tolist(), left_free.tolist(), right_free.tolist(),
                     touch_left.tolist(), touch_right.tolist())]
 
-    def _measure(self, image: np.ndarray, row: np.ndarray, cls: np.ndarray, runs: list[_Run], cols: np.ndarray,
-                 col_cls: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _measure(self, image: np.ndarray, row: np.ndarray, cls: np.ndarray, grey: np.ndarray, runs: list[_Run],
+                 cols: np.ndarray, col_cls: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Every edge of the frame in one pass: the runs' sides on the horizon row (set in ``runs``) and
         the top and bottom (canvas rows, NaN where not seen) of the object in each of ``cols``.
 
         The profiles are :func:`_measure_inputs`'. Above the horizon the background is the far wall, on
         the horizon row the far floor and wall; below it, the floor at the object's foot. A marker's edge
-        is sought near where its class ends in the profile (:func:`_edges`).
+        is sought near where its class ends in the profile (:func:`_edges`); ``grey`` is the image's grey
+        axis (:func:`_grey_axis`).
         """
-        grey = _grey_axis(row, cls)
         a = np.array([r.first for r in runs], dtype=np.int64)
         b = np.array([r.last for r in runs], dtype=np.int64)
         m, n = len(runs), len(cols)
@@ -348,13 +349,13 @@ class DepthEstimator:
             run.u_right = run.last + 0.5 if math.isnan(l_right) else s_right - 0.5 + l_right
         return r0 + 0.5 - length[2 * m:2 * m + n], r0 - 0.5 + length[2 * m + n:]
 
-    def _block_bottoms(self, image: np.ndarray, row: np.ndarray, cls: np.ndarray, runs: list[_Run],
+    def _block_bottoms(self, image: np.ndarray, grey: np.ndarray, runs: list[_Run],
                        groups: list[tuple[int, str, int, int, int]], cols: np.ndarray, where: np.ndarray,
                        y_top: np.ndarray, y_bot: np.ndarray) -> np.ndarray:
         """The bottoms of the robots seen whole (their centre groups), measured again in whole JPEG blocks.
 
         JPEG keeps colour coarse: a marker's bottom over the grey floor, measured on colour, came out
-        0.1-0.4 px off, systematic with the edge's phase in its block. What it keeps well is each
+        tenths of a pixel off, systematic with the edge's phase in its block. What it keeps well is each
         block's mean (its DC term, the finest quantised). So the window is widened to the whole blocks
         the edge's blur can reach, BLOCK_REACH around where it was first measured, with the inside and
         outside colours the means of the two blocks above it and the two below; each of its rows is
@@ -378,7 +379,7 @@ class DepthEstimator:
                            / (2.0 * self.markers[runs[n].cls].radius_m * fx * fx)))
         gi, lo, hi, uc, kappa = zip(*params)
         return _block_bottoms_fast(image, cols, y_top, y_bot, np.array(gi), np.array(lo), np.array(hi),
-                                   np.array(uc), np.array(kappa), _grey_axis(row, cls))
+                                   np.array(uc), np.array(kappa), grey)
 
     def _resolve_occlusions(self, runs: list[_Run], depths: list[dict[str, tuple[float, float]]]) -> None:
         """Where two runs touch, the nearer object's side is free and the farther one's hidden."""
@@ -790,8 +791,8 @@ def _edge_length(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: 
     span = inside - outside
     ok &= np.abs(span).sum(axis=1) > step  # an edge of some contrast
     # Each window pixel's coverage is linear in its colour: h = pixel . v - c.
-    v = _direction(span, marker, grey)
-    v /= _norm(span, v)[:, None]
+    chroma = _direction(span, marker, grey)  # colour alone for a marker: its edge's direction, and its contrast
+    v = chroma / _norm(span, chroma)[:, None]
     if far.any() and marker.any():
         # A third colour (a strip of another object, clutter) in the window or between the outside
         # references: a pixel off the line between the inside and the outside colour. A dark obstacle's
@@ -800,11 +801,11 @@ def _edge_length(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: 
         rest = band - outside[None]
         off2 = (rest * rest).sum(axis=2) - ((rest * unit[None]).sum(axis=2)) ** 2
         band_rows = np.arange(len(band))[:, None]
-        where = (band_rows >= np.minimum(a + 1, b - 1)[None, :]) & (band_rows <= (b + 1)[None, :])
-        third = (where & (off2 > (THIRD_COLOUR * HORIZON_ROWS) ** 2)).any(axis=0)
+        in_window = (band_rows >= np.minimum(a + 1, b - 1)[None, :]) & (band_rows <= (b + 1)[None, :])
+        third = (in_window & (off2 > (THIRD_COLOUR * HORIZON_ROWS) ** 2)).any(axis=0)
         dy = span @ _LUMA
         wy = (dy / LUMA_ERROR) ** 2
-        wc = (_direction(span, marker, grey) ** 2).sum(axis=1) / CHROMA_ERROR ** 2
+        wc = (chroma ** 2).sum(axis=1) / CHROMA_ERROR ** 2
         w = np.where(marker & far & ~third, wy / (wy + wc + 1e-12), 0.0)
         v = (1.0 - w[:, None]) * v + w[:, None] * _LUMA[None, :] / np.where(np.abs(dy) > 1e-3, dy, 1.0)[:, None]
     # A marker's side: projected orthogonally to the marker's own colour (the inside reference's) where that
@@ -815,7 +816,6 @@ def _edge_length(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: 
         m_hat = inside / np.maximum(np.sqrt((inside * inside).sum(axis=1)), 1e-6)[:, None]
         v_limb = span - (span * m_hat).sum(axis=1)[:, None] * m_hat
         contrast = (span * v_limb).sum(axis=1)  # the squared contrast orthogonal to the marker's colour
-        chroma = _direction(span, marker, grey)
         limb &= contrast > (chroma * chroma).sum(axis=1)
         v = np.where(limb[:, None], v_limb / np.maximum(contrast, 1.0)[:, None], v)
     c = (outside * v).sum(axis=1)
@@ -1439,7 +1439,8 @@ def _edges_fast(prof: np.ndarray, start: np.ndarray, seen: np.ndarray, marker: n
 def _block_bottoms_fast(image: np.ndarray, cols: np.ndarray, y_top: np.ndarray, y: np.ndarray, group: np.ndarray,
                         lo: np.ndarray, hi: np.ndarray, uc: np.ndarray, kappa: np.ndarray,
                         grey: np.ndarray) -> np.ndarray:
-    """:func:`_block_bottoms` by the compiled loop where numba is installed (within 1e-9 px)."""
+    """:func:`_block_bottoms` by the compiled loop where numba is installed (the same sums of integers; the
+    rest within 1e-6 px, as test_estimator_fast_path holds it)."""
     if _block_bottoms_compiled is None:
         return _block_bottoms(image, cols, y_top, y, group, lo, hi, uc, kappa, grey)
     i64 = np.int64
